@@ -1,0 +1,21 @@
+cmake_minimum_required(VERSION 3.8)
+project(lfgp_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/StepId.msg"
+  "msg/Observation.msg"
+  "msg/Command.msg"
+  "msg/Intention.msg"
+  "msg/TaskStatus.msg"
+  "msg/PolicyCheckpoint.msg"
+  "msg/EvalReport.msg"
+  "srv/ResetEnv.srv"
+  DEPENDENCIES std_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,56 @@
+//! RIHS01 hashes of the standard Jazzy types must equal the published values, which were
+//! computed independently (rosbags 0.11.9's Jazzy type store) and are kept in
+//! `tests/data/rihs01-jazzy.json`.
+
+use lfgp_msgs::{type_hash, RosMessage};
+
+fn vectors() -> Vec<(String, String)> {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/rihs01-jazzy.json")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    json["hashes"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_str().unwrap().to_string()))
+        .collect()
+}
+
+#[test]
+fn standard_type_hashes_match_published_jazzy_values() {
+    let vectors = vectors();
+    assert!(vectors.len() >= 18, "the vector file lists every standard type the suite uses");
+    let mut wrong = Vec::new();
+    for (type_name, expected) in &vectors {
+        let got = type_hash::rihs01(type_name).unwrap_or_else(|e| panic!("{type_name}: {e}"));
+        if &got != expected {
+            wrong.push(format!("{type_name}: got {got}, expected {expected}"));
+        }
+    }
+    assert!(wrong.is_empty(), "wrong hashes:\n{}", wrong.join("\n"));
+}
+
+#[test]
+fn generated_types_report_their_own_hash() {
+    use lfgp_msgs::std_msgs::msg::Header;
+    assert_eq!(Header::type_hash(), "RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01");
+}
+
+#[test]
+fn hash_ignores_comments_and_defaults_but_not_names_or_types() {
+    use lfgp_msgs::idl::parse_message;
+    let hash = |text: &str| type_hash::rihs01_of(&parse_message("std_msgs", "msg", "Header", text).unwrap()).unwrap();
+    let published = "RIHS01_f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01";
+    assert_eq!(hash("builtin_interfaces/Time stamp\nstring frame_id\n"), published, "comments do not count");
+    assert_eq!(hash("# a comment\nbuiltin_interfaces/Time stamp # why\nstring frame_id 'x'\n"), published, "defaults do not count");
+    assert_ne!(hash("builtin_interfaces/Time stamp\nstring frame\n"), published, "field names count");
+    assert_ne!(hash("builtin_interfaces/Time stamp\nstring<=8 frame_id\n"), published, "bounds count");
+    assert_ne!(hash("string frame_id\nbuiltin_interfaces/Time stamp\n"), published, "order counts");
+}
+
+#[test]
+fn every_compiled_type_has_a_hash() {
+    for name in lfgp_msgs::registry::type_names() {
+        let hash = type_hash::rihs01(name).unwrap();
+        assert!(hash.starts_with("RIHS01_") && hash.len() == 71, "{name}: {hash}");
+    }
+}
