@@ -2,8 +2,9 @@
 //!
 //! Everything logged through the `log` crate by the suite's own crates (targets starting with
 //! `lfgp`) goes to stderr at the chosen level and, once a node exists, to `/rosout`. Messages
-//! from dependencies (the DDS stack) go to stderr only, and only from `warn` up (`debug` when the
-//! node runs at debug level).
+//! from dependencies (the DDS stack) go to stderr only, and only when the node runs at `debug`
+//! level: RustDDS reports routine events (loopback-only locators, shutdown order) as warnings
+//! and errors, which would drown the node's own messages.
 
 use crate::args::LogLevel;
 use ros2_client::dds::{NodeLoggingHandle, RosoutRaw};
@@ -87,7 +88,7 @@ impl log::Log for Logger {
 /// Installs the process logger once; later calls keep the first configuration.
 pub fn init(level: LogLevel, stderr: bool) {
     let level_filter = to_filter(level);
-    let foreign = if level == LogLevel::Debug { log::LevelFilter::Debug } else { log::LevelFilter::Warn };
+    let foreign = if level == LogLevel::Debug { log::LevelFilter::Debug } else { log::LevelFilter::Off };
     let logger = LOGGER.get_or_init(|| Logger { level: level_filter, foreign_level: foreign, stderr, rosout: Mutex::new(None) });
     if log::set_logger(logger).is_ok() {
         log::set_max_level(logger.level.max(logger.foreign_level));

@@ -141,7 +141,7 @@ impl RosNode {
         let spinner = node.spinner().map_err(|e| Error::Dds(format!("cannot start the node's spinner: {e:?}")))?;
         tokio::spawn(async move {
             if let Err(e) = spinner.spin().await {
-                log::error!("lfgp: node spinner stopped: {e:?}");
+                log::error!("node spinner stopped: {e:?}");
             }
         });
 
@@ -162,7 +162,7 @@ impl RosNode {
             while let Some(item) = stream.next().await {
                 match item {
                     Ok((msg, _)) => clock.set_sim_time(&msg.clock),
-                    Err(e) => log::warn!("lfgp: /clock receive error: {e:?}"),
+                    Err(e) => log::warn!("/clock receive error: {e:?}"),
                 }
             }
         });
@@ -267,12 +267,12 @@ pub async fn shutdown_signal() {
     match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
         (Ok(mut int), Ok(mut term)) => {
             tokio::select! {
-                _ = int.recv() => log::info!("lfgp: SIGINT received, shutting down"),
-                _ = term.recv() => log::info!("lfgp: SIGTERM received, shutting down"),
+                _ = int.recv() => log::info!("SIGINT received, shutting down"),
+                _ = term.recv() => log::info!("SIGTERM received, shutting down"),
             }
         }
         _ => {
-            log::warn!("lfgp: cannot install signal handlers; only Ctrl-C via tokio will stop the node");
+            log::warn!("cannot install signal handlers; only Ctrl-C via tokio will stop the node");
             let _ = tokio::signal::ctrl_c().await;
         }
     }

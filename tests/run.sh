@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The suite's test command: installs what the tests need, builds, and runs every test.
+#   - a Python venv (.venv) with the independent peers: Cyclone DDS (wire interop);
+#   - the whole Cargo workspace, tests built with optimised dependencies (see Cargo.toml).
+# Safe to re-run; needs only cargo and python3 (with venv) on the machine.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== Python peers (.venv) =="
+if [ ! -x .venv/bin/python ]; then
+    python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/interop/requirements.txt
+export LFGP_TEST_PYTHON="$PWD/.venv/bin/python"
+
+echo "== build =="
+cargo build --workspace --all-targets --locked
+
+echo "== tests =="
+cargo test --workspace --locked --no-fail-fast
