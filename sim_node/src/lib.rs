@@ -1,0 +1,1 @@
+//! The LfGP play environment (under construction).
