@@ -2,10 +2,12 @@
 //! (blue, green), two zones over 4.1 cm insertion slots, simulated with rapier3d.
 #![warn(missing_docs)]
 
+pub mod batch;
 mod env;
 mod error;
 pub mod layout;
 pub mod motion;
+pub mod node;
 pub mod render;
 pub mod robot;
 pub mod scene;

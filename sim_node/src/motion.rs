@@ -94,3 +94,40 @@ pub fn pick_and_place(block: [f64; 3], lift: f64, hold_steps: u32, place: Option
     }
     w
 }
+
+/// Runs one episode from `seed` in which a scripted motion picks the blue block and stacks it on
+/// the green one (then lets go and backs off), recording what happened for a picture.
+pub fn record_stack_demonstration(env: &mut crate::PlayEnv, seed: u64) -> crate::render::EpisodeTrace {
+    use crate::render::EpisodeTrace;
+    let obs = env.reset(seed, crate::ResetVariant::Default);
+    let p = |r: std::ops::Range<usize>, o: &[f32; OBS_DIM]| [o[r.start] as f64, o[r.start + 1] as f64, o[r.start + 2] as f64];
+    let (blue, green) = (p(layout::BLUE_POS, &obs), p(layout::GREEN_POS, &obs));
+    let on_green = [green[0], green[1], green[2] + crate::scene::BLOCK_SIZE + 0.002];
+    let mut follower = WaypointFollower::new(pick_and_place(blue, 0.08, 2, Some(on_green)));
+    let tasks = env.config().tasks.clone();
+    let mut trace = EpisodeTrace { title: format!("seed {seed} · scripted stack · tasks fired in order"), ..EpisodeTrace::default() };
+    let mut fired = vec![false; tasks.len()];
+    let record = |trace: &mut EpisodeTrace, o: &[f32; OBS_DIM], closed: bool| {
+        let f = |r: std::ops::Range<usize>| [o[r.start], o[r.start + 1], o[r.start + 2]];
+        trace.ee.push(f(layout::EE_POS));
+        trace.blue.push(f(layout::BLUE_POS));
+        trace.green.push(f(layout::GREEN_POS));
+        trace.gripper_closed.push(closed);
+    };
+    record(&mut trace, &obs, false);
+    for step in 0..env.config().episode_steps {
+        let action = if follower.done() { [0.0, 0.0, 0.0, -1.0] } else { follower.action(env.observation()) };
+        let Ok(result) = env.step(action) else { break };
+        record(&mut trace, &result.observation, action[3] >= 0.0);
+        for (i, (now, before)) in result.status.success.iter().zip(fired.iter_mut()).enumerate() {
+            if *now && !*before {
+                *before = true;
+                trace.events.push((step as usize + 1, format!("{} success", tasks[i].name())));
+            }
+        }
+        if result.truncated {
+            break;
+        }
+    }
+    trace
+}

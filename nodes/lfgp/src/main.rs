@@ -4,6 +4,8 @@
 //! the rest is parsed by clap.
 
 mod bench_dds;
+mod bench_sim;
+mod driver_check;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,15 +20,38 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The simulator node (same as `sim_node`), or `lfgp sim render` for a picture of an episode.
+    #[command(after_help = lfgp_runtime::help_text(&lfgp_sim::node::param_specs()))]
+    Sim {
+        #[command(subcommand)]
+        action: Option<SimAction>,
+    },
+    /// Check that a node claiming to be an environment (simulator or robot driver) speaks the contract.
+    DriverCheck(driver_check::DriverCheckArgs),
     /// Measure the suite's figures (release build); the last line is `key=value` pairs.
     #[command(subcommand)]
     Bench(Bench),
 }
 
 #[derive(Debug, Subcommand)]
+enum SimAction {
+    /// Run a scripted stacking episode and write a PNG of it (top and side views).
+    Render {
+        /// Reset seed of the episode.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where to write the picture.
+        #[arg(long, default_value = "episode.png")]
+        out: std::path::PathBuf,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 enum Bench {
     /// Observation out, command back, over DDS on loopback: median and p99 round trip.
     Dds(bench_dds::DdsArgs),
+    /// Control steps per second of the simulator, one core and the parallel batch.
+    Sim(bench_sim::SimBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +65,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse_from(app_args);
     let result = match cli.command {
         Command::Bench(Bench::Dds(args)) => bench_dds::run(args, ros_args),
+        Command::Bench(Bench::Sim(args)) => bench_sim::run(args),
+        Command::Sim { action: None } => lfgp_sim::node::run(ros_args).map(|()| ExitCode::SUCCESS),
+        Command::Sim { action: Some(SimAction::Render { seed, out }) } => render(seed, &out),
+        Command::DriverCheck(args) => driver_check::run(args, ros_args),
     };
     match result {
         Ok(code) => code,
@@ -48,4 +77,13 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+fn render(seed: u64, out: &std::path::Path) -> anyhow::Result<ExitCode> {
+    let mut env = lfgp_sim::PlayEnv::new(lfgp_sim::EnvConfig::default(), seed)?;
+    let trace = lfgp_sim::motion::record_stack_demonstration(&mut env, seed);
+    lfgp_sim::render::render_png(&trace, out)?;
+    let events: Vec<String> = trace.events.iter().map(|(step, what)| format!("{what} at step {step}")).collect();
+    eprintln!("wrote {} ({} steps; {})", out.display(), trace.ee.len().saturating_sub(1), if events.is_empty() { "no task succeeded".into() } else { events.join(", ") });
+    Ok(ExitCode::SUCCESS)
 }

@@ -41,4 +41,4 @@ pub use clock::NodeClock;
 pub use error::{Error, Result};
 pub use names::NodeIdentity;
 pub use node::{init_from_env_args, shutdown_signal, DdsConfig, DiscoveryRange, NodeSpec, RosNode, MAX_DOMAIN_ID};
-pub use params::{ParamSpec, ParamValue, Params};
+pub use params::{help_text, ParamSpec, ParamValue, Params};

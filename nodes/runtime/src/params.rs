@@ -207,7 +207,8 @@ impl ParamSpec {
             text.push_str(&format!(" in [{lo}, {hi}]"));
         }
         if !self.choices.is_empty() {
-            text.push_str(&format!(", one of {}", self.choices.join(", ")));
+            let quoted: Vec<String> = self.choices.iter().map(|c| format!("'{c}'")).collect();
+            text.push_str(&format!(", one of {}", quoted.join(", ")));
         }
         text
     }
@@ -236,6 +237,15 @@ impl ParamSpec {
         }
         Ok(())
     }
+}
+
+/// A `--help` section listing parameters: name, type and allowed values, default, meaning.
+pub fn help_text(specs: &[ParamSpec]) -> String {
+    let mut out = String::from("ROS parameters (set with --ros-args -p NAME:=VALUE or --params-file FILE):\n");
+    for spec in specs {
+        out.push_str(&format!("  {:<20} {} (default {})\n      {}\n", spec.name, spec.allowed(), spec.default, spec.description));
+    }
+    out
 }
 
 /// The resolved parameters of a node: live values behind a lock, so changes accepted through
