@@ -9,6 +9,7 @@ Scenarios (each prints one JSON line of results and exits 0 only if every check 
   initiate  send observations to the Rust echo node and check every command it returns
   negative  read the Rust node's observations with the right type and QoS, a misspelt type name
             and a mismatched durability: only the first may receive anything
+  drive     act as the policy of a lockstep simulator, sending NaN, huge and wrong-id commands
 """
 
 import argparse
@@ -67,6 +68,12 @@ class ObservationMisspelt(IdlStruct, typename="lfgp_msgs::msg::dds_::Observaton_
     id: StepId
     state: array[float32, 59]
     truncated: bool
+
+
+@dataclass
+@annotate.final
+class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
+    clock: Time
 
 
 @dataclass
@@ -248,9 +255,67 @@ def negative(args):
     return 0 if ok else 1
 
 
+def drive(args):
+    """Be the policy of a lockstep simulator: answer each observation, some with bad commands.
+
+    Every 5th command is non-finite (must be rejected: zero motion), every 7th is huge (must be
+    clipped: at most 1 cm per axis), and every 3rd is preceded by one with a wrong id (ignored).
+    """
+    dp = DomainParticipant(args.domain)
+    reader = DataReader(dp, Topic(dp, f"rt{args.ns}/observation", Observation, qos=qos()), qos=qos())
+    writer = DataWriter(dp, Topic(dp, f"rt{args.ns}/command", Command, qos=qos()), qos=qos())
+    problems, steps, last, sent_kind = [], 0, None, None
+    clock_qos = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(100), Policy.DataRepresentation(use_cdrv0_representation=True))
+    clock_reader = DataReader(dp, Topic(dp, "rt/clock", Clock, qos=clock_qos), qos=clock_qos) if args.clock else None
+    clock_ns = []
+    deadline = time.time() + args.seconds
+    inf = float("inf")
+    while time.time() < deadline and steps < args.count:
+        for obs in valid(reader.take(N=100), Observation):
+            if last is not None and (obs.id.episode, obs.id.step) == (last.id.episode, last.id.step):
+                continue  # a re-published pending observation
+            bad = [i for i in range(59) if obs.state[i] != obs.state[i] or abs(obs.state[i]) == inf]
+            if bad:
+                problems.append(f"step {obs.id.step}: non-finite entries {bad[:5]}")
+            if last is not None and obs.id.step == last.id.step + 1:
+                moved = [abs(obs.state[i] - last.state[i]) for i in range(3)]
+                if sent_kind == "nan" and max(moved) > 0.003:
+                    problems.append(f"step {obs.id.step}: a rejected command moved the tool by {max(moved):.4f} m")
+                if sent_kind == "huge" and max(moved) > 0.013:
+                    problems.append(f"step {obs.id.step}: a clipped command moved the tool by {max(moved):.4f} m")
+                steps += 1
+            last = obs
+            k = obs.id.step
+            if k % 3 == 0:
+                wrong = StepId(env=obs.id.env, episode=obs.id.episode, step=k + 5)
+                writer.write(Command(header=obs.header, id=wrong, action=[1.0, 1.0, 1.0, 1.0], task="reach", source="peer:wrong-id"))
+            if k % 5 == 4:
+                action, sent_kind = [float("nan"), inf, -inf, float("nan")], "nan"
+            elif k % 7 == 6:
+                action, sent_kind = [1e30, -1e30, 1e9, 5.0], "huge"
+            else:
+                action, sent_kind = [0.5, -0.5, 0.2, -1.0], "normal"
+            writer.write(Command(header=obs.header, id=obs.id, action=action, task="reach", source="peer:fuzz"))
+        if clock_reader is not None:
+            clock_ns += [c.clock.sec * 1_000_000_000 + c.clock.nanosec for c in valid(clock_reader.take(N=100), Clock)]
+        time.sleep(0.0005)
+    if args.clock:
+        # Simulation time advances by one control step (50 ms) per step, never backwards.
+        distinct = sorted(set(clock_ns))
+        if len(distinct) < args.count // 2:
+            problems.append(f"only {len(distinct)} distinct /clock values for {steps} steps")
+        elif any(b < a for a, b in zip(clock_ns, clock_ns[1:])):
+            problems.append("/clock went backwards")
+        elif any((b - a) % 50_000_000 != 0 for a, b in zip(distinct, distinct[1:])):
+            problems.append(f"/clock does not advance in 50 ms steps: {distinct[:6]}")
+    ok = not problems and steps >= args.count
+    print(json.dumps({"scenario": "drive", "steps": steps, "problems": problems[:10], "ok": ok}))
+    return 0 if ok else 1
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("scenario", choices=["respond", "initiate", "negative"])
+    parser.add_argument("scenario", choices=["respond", "initiate", "negative", "drive"])
     parser.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
     parser.add_argument("--ns", default="/lfgp", help="the Rust node's namespace")
     parser.add_argument("--count", type=int, default=20, help="round trips or samples needed")
@@ -258,9 +323,10 @@ def main():
     parser.add_argument("--scale", type=float, default=0.5, help="echo action scale")
     parser.add_argument("--task", default="peer", help="task label in commands")
     parser.add_argument("--source", default="bench:echo", help="expected command source (initiate)")
+    parser.add_argument("--clock", action="store_true", help="also check the simulator's /clock (drive)")
     parser.add_argument("--expect-log", default="", help="text some /rosout message must contain (initiate)")
     args = parser.parse_args()
-    sys.exit({"respond": respond, "initiate": initiate, "negative": negative}[args.scenario](args))
+    sys.exit({"respond": respond, "initiate": initiate, "negative": negative, "drive": drive}[args.scenario](args))
 
 
 if __name__ == "__main__":
