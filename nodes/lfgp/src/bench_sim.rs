@@ -15,9 +15,12 @@ pub struct SimBenchArgs {
     /// Control steps per environment in each measurement.
     #[arg(long, default_value_t = 3600)]
     steps: u32,
-    /// Environments (and threads) of the batch measurement.
+    /// Threads of the batch measurement.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Environments of the batch measurement (several per thread even out their uneven steps).
+    #[arg(long, default_value_t = 8)]
+    batch_envs: usize,
 }
 
 struct Actions(u64);
@@ -56,12 +59,12 @@ fn measure(envs: usize, threads: usize, steps: u32) -> Result<f64> {
 pub fn run(args: SimBenchArgs) -> Result<ExitCode> {
     let single = measure(1, 1, args.steps)?;
     eprintln!("1 environment on 1 thread: {single:.0} control steps/s");
-    let batch = measure(args.threads, args.threads, args.steps)?;
+    let batch = measure(args.batch_envs, args.threads, args.steps / (args.batch_envs / args.threads).max(1) as u32)?;
     let speedup = batch / single;
-    eprintln!("{} environments on {} threads: {batch:.0} control steps/s ({speedup:.2}x)", args.threads, args.threads);
+    eprintln!("{} environments on {} threads: {batch:.0} control steps/s ({speedup:.2}x)", args.batch_envs, args.threads);
     println!(
         "sim steps_per_s={single:.0} envs=1 threads=1 batch_steps_per_s={batch:.0} batch_envs={} batch_threads={} speedup={speedup:.2}",
-        args.threads, args.threads
+        args.batch_envs, args.threads
     );
     Ok(ExitCode::SUCCESS)
 }
