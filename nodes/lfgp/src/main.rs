@@ -5,6 +5,7 @@
 
 mod bench_dds;
 mod bench_sim;
+mod demo;
 mod driver_check;
 
 use clap::{Parser, Subcommand};
@@ -26,6 +27,8 @@ enum Command {
         #[command(subcommand)]
         action: Option<SimAction>,
     },
+    /// Start the simulator node and drive it over DDS with a scripted stacking motion; draw the episode.
+    Demo(demo::DemoArgs),
     /// Check that a node claiming to be an environment (simulator or robot driver) speaks the contract.
     DriverCheck(driver_check::DriverCheckArgs),
     /// Measure the suite's figures (release build); the last line is `key=value` pairs.
@@ -69,6 +72,7 @@ fn main() -> ExitCode {
         Command::Sim { action: None } => lfgp_sim::node::run(ros_args).map(|()| ExitCode::SUCCESS),
         Command::Sim { action: Some(SimAction::Render { seed, out }) } => render(seed, &out),
         Command::DriverCheck(args) => driver_check::run(args, ros_args),
+        Command::Demo(args) => demo::run(args, ros_args),
     };
     match result {
         Ok(code) => code,
