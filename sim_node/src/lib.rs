@@ -1,5 +1,25 @@
-//! The LfGP play environment: a Franka Panda over a tray with sloped walls, two 4 cm blocks
-//! (blue, green), two zones over 4.1 cm insertion slots, simulated with rapier3d.
+//! `lfgp-sim`: the paper's play environment — a Franka Panda over a tray with sloped walls, two
+//! 4 cm blocks (blue, green) and two zones over 4.1 cm insertion slots — simulated with rapier3d,
+//! as a library that knows nothing of ROS, plus the thin ROS 2 adapter [`node`] behind the
+//! `sim_node` executable.
+//!
+//! - [`robot`]: the Panda model from our own URDF, forward kinematics, Jacobian, f64 DLS IK;
+//! - [`scene`]: every number of the scene, in the robot base frame;
+//! - [`world`]: the rapier world (multibody arm, fingers, tray, blocks) and its sensing;
+//! - [`layout`]: the 59-D observation and the invariants any driver's observation satisfies;
+//! - [`tasks`]: success rules (hold and latching) and hand-crafted rewards of the nine tasks;
+//! - [`PlayEnv`]: `reset(seed, variant) -> observation`, `step(action) -> (observation, status)`;
+//! - [`batch`]: N environments stepped on T threads;
+//! - [`motion`]: scripted waypoint motions; [`render`]: PNG pictures of an episode.
+//!
+//! ```
+//! use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant};
+//! let mut env = PlayEnv::new(EnvConfig::default(), 0).unwrap();
+//! let obs = env.reset(3, ResetVariant::Default);
+//! let next = env.step([0.0, 0.0, -1.0, -1.0]).unwrap(); // 1 cm down, gripper open
+//! assert!(next.observation[2] < obs[2]);
+//! assert_eq!(next.status.tasks.len(), 6); // the Stack task list
+//! ```
 #![warn(missing_docs)]
 
 pub mod batch;
