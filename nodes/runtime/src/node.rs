@@ -218,11 +218,12 @@ impl RosNode {
         self.node.create_subscription(&topic, Some(qos)).map_err(|e| Error::Dds(format!("cannot subscribe to {name}: {e:?}")))
     }
 
-    fn service_type<S: RosService>() -> ServiceTypeName {
+    /// The resolved service name and the ROS type name of `S`.
+    fn service<S: RosService>(&self, name: &str) -> Result<(Name, ServiceTypeName)> {
         let mut parts = S::TYPE_NAME.split('/');
         let package = parts.next().unwrap_or_default();
-        let name = parts.next_back().unwrap_or_default();
-        ServiceTypeName::new(package, name)
+        let type_name = parts.next_back().unwrap_or_default();
+        Ok((self.ros_name(name)?, ServiceTypeName::new(package, type_name)))
     }
 
     /// A service server (Fast DDS "enhanced" mapping, Jazzy's default RMW).
@@ -231,9 +232,9 @@ impl RosNode {
         S::Request: ros2_client::Message,
         S::Response: ros2_client::Message,
     {
-        let ros_name = self.ros_name(name)?;
+        let (ros_name, type_name) = self.service::<S>(name)?;
         self.node
-            .create_server(ServiceMapping::Enhanced, &ros_name, &Self::service_type::<S>(), qos::ros_default(), qos::ros_default())
+            .create_server(ServiceMapping::Enhanced, &ros_name, &type_name, qos::ros_default(), qos::ros_default())
             .map_err(|e| Error::Dds(format!("cannot serve {name}: {e:?}")))
     }
 
@@ -243,9 +244,9 @@ impl RosNode {
         S::Request: ros2_client::Message,
         S::Response: ros2_client::Message,
     {
-        let ros_name = self.ros_name(name)?;
+        let (ros_name, type_name) = self.service::<S>(name)?;
         self.node
-            .create_client(ServiceMapping::Enhanced, &ros_name, &Self::service_type::<S>(), qos::ros_default(), qos::ros_default())
+            .create_client(ServiceMapping::Enhanced, &ros_name, &type_name, qos::ros_default(), qos::ros_default())
             .map_err(|e| Error::Dds(format!("cannot call {name}: {e:?}")))
     }
 }
