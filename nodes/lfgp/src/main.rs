@@ -3,6 +3,7 @@
 //! ROS arguments (`--ros-args ... [--]`) are split off first, as every ROS 2 executable does;
 //! the rest is parsed by clap.
 
+mod bag;
 mod bench_dds;
 mod bench_sim;
 mod demo;
@@ -31,6 +32,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Check that a node claiming to be an environment (simulator or robot driver) speaks the contract.
     DriverCheck(driver_check::DriverCheckArgs),
+    /// Inspect and verify rosbag2 MCAP bags.
+    #[command(subcommand)]
+    Bag(bag::BagCommand),
     /// Measure the suite's figures (release build); the last line is `key=value` pairs.
     #[command(subcommand)]
     Bench(Bench),
@@ -55,6 +59,8 @@ enum Bench {
     Dds(bench_dds::DdsArgs),
     /// Control steps per second of the simulator, one core and the parallel batch.
     Sim(bench_sim::SimBenchArgs),
+    /// Bag recording and reading speed.
+    Bag(bag::BagBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -69,6 +75,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Bench(Bench::Dds(args)) => bench_dds::run(args, ros_args),
         Command::Bench(Bench::Sim(args)) => bench_sim::run(args),
+        Command::Bench(Bench::Bag(args)) => bag::bench(args),
+        Command::Bag(command) => bag::run(command),
         Command::Sim { action: None } => lfgp_sim::node::run(ros_args).map(|()| ExitCode::SUCCESS),
         Command::Sim { action: Some(SimAction::Render { seed, out }) } => render(seed, &out),
         Command::DriverCheck(args) => driver_check::run(args, ros_args),

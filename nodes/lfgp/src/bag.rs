@@ -1,0 +1,82 @@
+//! `lfgp bag info|check`: inspect and verify rosbag2 MCAP bags (and salvage a killed recording).
+
+use anyhow::{Context as _, Result};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// `lfgp bag ...`
+#[derive(Debug, clap::Subcommand)]
+pub enum BagCommand {
+    /// Like `ros2 bag info`, plus per-task pair and episode counts and success rates.
+    Info {
+        /// A bag directory or a lone .mcap file.
+        path: PathBuf,
+    },
+    /// Decode every message and verify the rules ROS 2 Jazzy's reader enforces; report the first
+    /// problem with its file and byte offset.
+    Check {
+        /// A bag directory or a lone .mcap file.
+        path: PathBuf,
+        /// First salvage every complete chunk of a recording that was killed (rewrites the bag
+        /// directory in place, keeping damaged originals as `.mcap.damaged`).
+        #[arg(long)]
+        recover: bool,
+    },
+}
+
+/// Entry point of `lfgp bag`.
+pub fn run(command: BagCommand) -> Result<ExitCode> {
+    match command {
+        BagCommand::Info { path } => {
+            let reader = lfgp_bags::BagReader::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
+            print!("{}", reader.info()?);
+            Ok(ExitCode::SUCCESS)
+        }
+        BagCommand::Check { path, recover } => {
+            if recover {
+                let report = lfgp_bags::recover(&path)?;
+                for f in &report.files {
+                    eprintln!("{}: {:?}, kept {} chunks / {} messages, dropped {} bytes{}", f.path.display(), f.action, f.chunks_kept, f.messages_kept, f.bytes_dropped, if f.problems.is_empty() { String::new() } else { format!(" ({})", f.problems.join("; ")) });
+                }
+                eprintln!("recovered {} messages; at least {} lost", report.messages_kept(), report.messages_dropped());
+            }
+            match lfgp_bags::check(&path) {
+                Ok(report) => {
+                    println!("bag ok: {} file(s), {} messages, {} decoded", report.files.len(), report.messages, report.decoded);
+                    for (t, n) in &report.undecoded_types {
+                        println!("  not decoded (type not compiled in): {t} × {n}");
+                    }
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(e) => {
+                    eprintln!("lfgp: bag check failed: {e}");
+                    Ok(ExitCode::from(1))
+                }
+            }
+        }
+    }
+}
+
+/// Options of `lfgp bench bag`.
+#[derive(Debug, clap::Args)]
+pub struct BagBenchArgs {
+    /// Messages to record (half observations, half commands).
+    #[arg(long, default_value_t = 1_000_000)]
+    messages: u64,
+}
+
+/// `lfgp bench bag`: recording and reading speed on this disk.
+pub fn bench(args: BagBenchArgs) -> Result<ExitCode> {
+    let dir = std::env::temp_dir().join(format!("lfgp-bench-bag-{}", std::process::id()));
+    let result = (|| -> Result<(f64, u64, f64)> {
+        let (record, bytes) = lfgp_bags::bench::record(args.messages, &dir)?;
+        eprintln!("recorded {} messages ({:.1} MB, zstd) at {record:.0} messages/s", args.messages, bytes as f64 / 1e6);
+        let read = lfgp_bags::bench::read(&dir)?;
+        eprintln!("decoded observations into expert buffers at {read:.0} observations/s");
+        Ok((record, bytes, read))
+    })();
+    let _ = std::fs::remove_dir_all(&dir);
+    let (record, bytes, read) = result?;
+    println!("bag record_messages_per_s={record:.0} read_observations_per_s={read:.0} messages={} bytes={bytes}", args.messages);
+    Ok(ExitCode::SUCCESS)
+}
