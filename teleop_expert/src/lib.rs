@@ -1,7 +1,27 @@
 //! `lfgp-expert` owns the expert side of guided play: scripted controllers that solve every
-//! task from the observation alone, a keyboard teleoperation interface, and the guide that draws
-//! tasks, announces them on `intention` and records task-labelled demonstrations (the reference
-//! reset-based protocol and free play) through the `bags` recorder.
+//! task from the observation alone, with optional Gaussian action noise for diverse data.
 //!
-//! Status: the crate exists so the workspace has its promised layout; its contents arrive with
-//! the expert-and-bags issue and are not implemented yet.
+//! - [`scene_view`]: the 59-D observation decoded (tool, fingers, block poses, yaw, footprints);
+//! - [`motion`]: the position servo and the gripper's geometry;
+//! - [`skills`]: grasp, carry, release, hover, push, sweep — closed-loop state machines;
+//! - [`planning`]: where fingers can go down, clearing pushes, free spots on the tray;
+//! - [`experts`]: one expert per task ([`expert_for`]), behind the [`Expert`] trait;
+//! - [`evaluation`]: the reference expert-data episode protocol and [`measure_success`].
+//!
+//! - [`guide`]: guided play, the reference protocol and free play, over any environment and demonstrator;
+//! - [`scripted`]: the experts as the guide's demonstrator; [`collect`]: in-process collection into a bag.
+#![warn(missing_docs)]
+
+pub mod collect;
+pub mod evaluation;
+pub mod experts;
+pub mod guide;
+pub mod motion;
+pub mod planning;
+pub mod scripted;
+pub mod scene_view;
+pub mod skills;
+
+pub use evaluation::{measure_success, EpisodeOutcome, EpisodeProtocol};
+pub use experts::{expert_for, ActionNoise, Expert, NoisyExpert, SkillExpert, SkillPolicy};
+pub use scene_view::{Block, Observation, SceneView};

@@ -8,6 +8,7 @@ mod bench_dds;
 mod bench_sim;
 mod demo;
 mod driver_check;
+mod expert;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -30,6 +31,8 @@ enum Command {
     },
     /// Start the simulator node and drive it over DDS with a scripted stacking motion; draw the episode.
     Demo(demo::DemoArgs),
+    /// Guided-play collection with the scripted experts into a bag directory.
+    Expert(expert::ExpertArgs),
     /// Check that a node claiming to be an environment (simulator or robot driver) speaks the contract.
     DriverCheck(driver_check::DriverCheckArgs),
     /// Inspect and verify rosbag2 MCAP bags.
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Command::Sim { action: Some(SimAction::Render { seed, out }) } => render(seed, &out),
         Command::DriverCheck(args) => driver_check::run(args, ros_args),
         Command::Demo(args) => demo::run(args, ros_args),
+        Command::Expert(args) => expert::run(args),
     };
     match result {
         Ok(code) => code,

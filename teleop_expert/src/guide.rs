@@ -1,0 +1,347 @@
+//! The guide of guided play: it draws tasks, announces each intention, lets an expert act, and
+//! hands every kept, task-labelled transition to a sink (the bag recorder). Two protocols:
+//!
+//! - **reference** (what the paper's data were): a reset before every intention; one intention
+//!   per episode, ending at its first success or after 90 steps (120 for Unstack-Stack); only
+//!   successful episodes kept; Open starts with a 45-step pre-phase (70 for Insert) of a randomly
+//!   drawn expert, kept only if that expert was Open's; Close starts with 15 steps of the expert
+//!   at task index 3, stored as Close data; per task, 800 regular pairs then the final pairs of
+//!   200 further successful episodes (reference-implementation.md, section 7).
+//! - **free play** (the paper's system figure): 360-step episodes without resets between tasks;
+//!   the intention switches every 45 steps, drawn uniformly; everything is kept.
+//!
+//! The guide is pure: the environment and the expert come in through traits, so the same code
+//! collects in-process, through ROS topics, or with a person at the keyboard.
+
+use lfgp_sim::{ResetVariant, Task, OBS_DIM};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// What the guide needs from an environment.
+pub trait Environment {
+    /// Starts an episode; returns its first observation.
+    fn reset(&mut self, seed: u64, variant: ResetVariant) -> anyhow::Result<[f32; OBS_DIM]>;
+    /// One control step.
+    fn step(&mut self, action: [f32; 4]) -> anyhow::Result<Outcome>;
+    /// The tasks whose success `step` reports, in order.
+    fn tasks(&self) -> Vec<Task>;
+}
+
+/// What one control step gives back.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    /// The next observation.
+    pub observation: [f32; OBS_DIM],
+    /// Latched success of every task of [`Environment::tasks`] (empty if it cannot judge).
+    pub success: Vec<bool>,
+    /// Hand-crafted reward of every task (empty if unknown).
+    pub reward: Vec<f32>,
+}
+
+/// Whoever acts for an intention: a scripted expert or a person.
+pub trait Demonstrator {
+    /// A new intention starts (after a reset or a switch).
+    fn begin(&mut self, task: Task, obs: &[f32; OBS_DIM]);
+    /// The action for the current observation.
+    fn act(&mut self, task: Task, obs: &[f32; OBS_DIM]) -> [f32; 4];
+    /// The `Command.source` label, e.g. `expert:scripted` or `teleop:keyboard`.
+    fn source(&self) -> String;
+    /// Whether the demonstrator wants the collection to stop (a person pressed quit).
+    fn stop_requested(&self) -> bool {
+        false
+    }
+}
+
+/// One recorded control step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transition {
+    /// Episode counter of the collection (increments at every reset).
+    pub episode: u64,
+    /// Step within the episode of `observation`.
+    pub step: u32,
+    /// The observation the action answers.
+    pub observation: [f32; OBS_DIM],
+    /// The action.
+    pub action: [f32; 4],
+    /// The observation after the action.
+    pub next_observation: [f32; OBS_DIM],
+    /// The task label (the buffer this pair belongs to).
+    pub task: Task,
+    /// Which policy produced the action (`expert:scripted:lift` in Close's pre-phase).
+    pub source: String,
+    /// Latched success of every environment task after the step.
+    pub success: Vec<bool>,
+    /// Hand-crafted reward of every environment task for the step.
+    pub reward: Vec<f32>,
+}
+
+/// An intention announcement.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IntentionEvent {
+    /// Episode.
+    pub episode: u64,
+    /// First step of the intention.
+    pub step: u32,
+    /// The task.
+    pub task: Task,
+    /// The distribution it was drawn from (task list order), empty if not drawn at random.
+    pub probabilities: Vec<f32>,
+}
+
+/// Where kept data go.
+pub trait Sink {
+    /// A kept episode (or, in free play, a finished one), in order: its intentions and transitions.
+    fn episode(&mut self, seed: u64, variant: ResetVariant, intentions: &[IntentionEvent], transitions: &[Transition]) -> anyhow::Result<()>;
+}
+
+/// Which protocol, with its sizes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Protocol {
+    /// Reset between intentions, successful episodes only.
+    Reference {
+        /// Regular pairs per task (800 in the paper's data).
+        regular_pairs: usize,
+        /// Extra final pairs per task (200).
+        extra_final_pairs: usize,
+    },
+    /// Tasks chained within long episodes (360 steps in the paper's figure).
+    FreePlay {
+        /// Pairs per task to collect, approximately (whole episodes are kept).
+        pairs_per_task: usize,
+        /// Steps per episode.
+        episode_steps: u32,
+    },
+}
+
+impl Protocol {
+    /// The contract's name, for `custom_data`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Protocol::Reference { .. } => "reference",
+            Protocol::FreePlay { .. } => "free_play",
+        }
+    }
+}
+
+/// Steps per intention in the reference protocol (90; 120 for Unstack-Stack).
+pub fn reference_episode_steps(main: Task) -> u32 {
+    if main == Task::UnstackStack { 120 } else { 90 }
+}
+
+/// Length of Open's random pre-phase (45; 70 for Insert).
+pub fn open_prephase_steps(main: Task) -> u32 {
+    if main == Task::Insert { 70 } else { 45 }
+}
+
+/// Steps of Close's pre-phase.
+pub const CLOSE_PREPHASE_STEPS: u32 = 15;
+
+/// Intention period of free play (and of the schedulers).
+pub const FREE_PLAY_PERIOD: u32 = 45;
+
+/// Episode length of free play in the paper's system figure.
+pub const FREE_PLAY_EPISODE: u32 = 360;
+
+/// The expert that runs Close's pre-phase: the reference's task index 3, which is Lift for Stack
+/// but, because of how its expert models were built, Bring for Bring and Insert and Unstack for
+/// Unstack-Stack.
+pub fn close_prephase_task(main: Task) -> Task {
+    match main {
+        Task::Bring | Task::Insert => Task::Bring,
+        Task::UnstackStack => Task::Unstack,
+        _ => Task::Lift,
+    }
+}
+
+/// Progress of a collection.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Progress {
+    /// Episodes run.
+    pub episodes: u64,
+    /// Episodes kept.
+    pub kept: u64,
+    /// Per task (guide task order): regular pairs, extra final pairs.
+    pub pairs: Vec<(usize, usize)>,
+    /// Control steps taken.
+    pub steps: u64,
+}
+
+/// The guide.
+pub struct Guide {
+    main: Task,
+    tasks: Vec<Task>,
+    protocol: Protocol,
+    rng: ChaCha8Rng,
+    next_seed: u64,
+    progress: Progress,
+}
+
+impl Guide {
+    /// A guide for a main task's task list (reference order) and a protocol. `seed` seeds the
+    /// task draws; episode k resets with `seed + k`.
+    pub fn new(main: Task, tasks: Vec<Task>, protocol: Protocol, seed: u64) -> Guide {
+        let progress = Progress { pairs: vec![(0, 0); tasks.len()], ..Progress::default() };
+        Guide { main, tasks, protocol, rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6c66_6770), next_seed: seed, progress }
+    }
+
+    /// The tasks demonstrated.
+    pub fn tasks(&self) -> &[Task] {
+        &self.tasks
+    }
+
+    /// How far the collection is.
+    pub fn progress(&self) -> &Progress {
+        &self.progress
+    }
+
+    fn variant(&self) -> ResetVariant {
+        if self.main == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
+    }
+
+    /// Whether every task has its data.
+    pub fn done(&self) -> bool {
+        match self.protocol {
+            Protocol::Reference { regular_pairs, extra_final_pairs } => {
+                self.progress.pairs.iter().all(|(r, e)| *r >= regular_pairs && *e >= extra_final_pairs)
+            }
+            Protocol::FreePlay { pairs_per_task, .. } => self.progress.pairs.iter().all(|(r, _)| *r >= pairs_per_task),
+        }
+    }
+
+    fn uniform(&self) -> Vec<f32> {
+        vec![1.0 / self.tasks.len() as f32; self.tasks.len()]
+    }
+
+    /// Runs one episode and hands what is kept to the sink.
+    pub fn run_episode(&mut self, env: &mut dyn Environment, expert: &mut dyn Demonstrator, sink: &mut dyn Sink) -> anyhow::Result<()> {
+        match self.protocol {
+            Protocol::Reference { .. } => self.reference_episode(env, expert, sink),
+            Protocol::FreePlay { .. } => self.free_play_episode(env, expert, sink),
+        }
+    }
+
+    fn success_of(env_tasks: &[Task], success: &[bool], task: Task) -> bool {
+        env_tasks.iter().position(|t| *t == task).is_some_and(|i| success.get(i).copied().unwrap_or(false))
+    }
+
+    fn reference_episode(&mut self, env: &mut dyn Environment, expert: &mut dyn Demonstrator, sink: &mut dyn Sink) -> anyhow::Result<()> {
+        let Protocol::Reference { regular_pairs, extra_final_pairs } = self.protocol else { unreachable!("called for the reference protocol") };
+        // Draw uniformly among the tasks that still need data (the reference draws among all and
+        // then has nothing to store for a full task: same distribution over useful episodes).
+        let needy: Vec<usize> = (0..self.tasks.len()).filter(|i| {
+            let (r, e) = self.progress.pairs[*i];
+            r < regular_pairs || e < extra_final_pairs
+        }).collect();
+        if needy.is_empty() {
+            return Ok(());
+        }
+        let index = needy[self.rng.random_range(0..needy.len())];
+        let task = self.tasks[index];
+        let seed = self.next_seed;
+        self.next_seed += 1;
+        let episode = self.progress.episodes;
+        self.progress.episodes += 1;
+        let variant = self.variant();
+        let env_tasks = env.tasks();
+        let mut obs = env.reset(seed, variant)?;
+        let limit = reference_episode_steps(self.main);
+
+        // The pre-phase, if any: which expert, for how long, and whether its data are kept.
+        let (pre_task, pre_steps, keep_pre) = match task {
+            Task::OpenGripper => {
+                // main with p = 0.5, every other task (Open included) sharing the rest.
+                let others = self.tasks.len() - 1;
+                let draw = if self.rng.random_bool(0.5) { self.main } else { self.tasks.iter().copied().filter(|t| *t != self.main).nth(self.rng.random_range(0..others)).unwrap_or(self.main) };
+                (draw, open_prephase_steps(self.main), draw == Task::OpenGripper)
+            }
+            Task::CloseGripper => (close_prephase_task(self.main), CLOSE_PREPHASE_STEPS, true),
+            _ => (task, 0, true),
+        };
+        let mut transitions = Vec::new();
+        let mut succeeded = false;
+        let mut active = if pre_steps > 0 { pre_task } else { task };
+        expert.begin(active, &obs);
+        for step in 0..limit {
+            if step == pre_steps && pre_steps > 0 {
+                active = task;
+                expert.begin(active, &obs);
+            }
+            let action = expert.act(active, &obs);
+            if expert.stop_requested() {
+                return Ok(());
+            }
+            let outcome = env.step(action)?;
+            self.progress.steps += 1;
+            let next = outcome.observation;
+            let done = active == task && Self::success_of(&env_tasks, &outcome.success, task);
+            let in_pre = step < pre_steps;
+            if !in_pre || keep_pre {
+                let source = if active == task { expert.source() } else { format!("{}:{}", expert.source(), active.name()) };
+                transitions.push(Transition { episode, step, observation: obs, action, next_observation: next, task, source, success: outcome.success, reward: outcome.reward });
+            }
+            obs = next;
+            // Success counts only while the task's own expert acts.
+            if done {
+                succeeded = true;
+                break;
+            }
+        }
+        if !succeeded || transitions.is_empty() {
+            return Ok(());
+        }
+        let (regular, extra) = &mut self.progress.pairs[index];
+        let kept: Vec<Transition> = if *regular < regular_pairs {
+            let take = (regular_pairs - *regular).min(transitions.len());
+            *regular += take;
+            transitions.truncate(take);
+            transitions
+        } else if *extra < extra_final_pairs {
+            // After the regular pairs, only the success-triggering last pair of each episode.
+            *extra += 1;
+            vec![transitions.pop().expect("not empty")]
+        } else {
+            return Ok(());
+        };
+        self.progress.kept += 1;
+        // The guide announces the drawn task once, where its kept data begin; a pre-phase is the
+        // expert's business (its `source` says which expert acted).
+        let intention = IntentionEvent { episode, step: kept[0].step, task, probabilities: self.uniform() };
+        sink.episode(seed, variant, &[intention], &kept)
+    }
+
+    fn free_play_episode(&mut self, env: &mut dyn Environment, expert: &mut dyn Demonstrator, sink: &mut dyn Sink) -> anyhow::Result<()> {
+        let Protocol::FreePlay { episode_steps, .. } = self.protocol else { unreachable!("called for free play") };
+        let seed = self.next_seed;
+        self.next_seed += 1;
+        let episode = self.progress.episodes;
+        self.progress.episodes += 1;
+        let variant = self.variant();
+        let mut obs = env.reset(seed, variant)?;
+        let mut intentions = Vec::new();
+        let mut transitions = Vec::new();
+        let mut index = 0;
+        for step in 0..episode_steps {
+            if step % FREE_PLAY_PERIOD == 0 {
+                index = self.rng.random_range(0..self.tasks.len());
+                expert.begin(self.tasks[index], &obs);
+                intentions.push(IntentionEvent { episode, step, task: self.tasks[index], probabilities: self.uniform() });
+            }
+            let task = self.tasks[index];
+            let action = expert.act(task, &obs);
+            if expert.stop_requested() {
+                break;
+            }
+            let outcome = env.step(action)?;
+            self.progress.steps += 1;
+            let next = outcome.observation;
+            transitions.push(Transition { episode, step, observation: obs, action, next_observation: next, task, source: expert.source(), success: outcome.success, reward: outcome.reward });
+            self.progress.pairs[index].0 += 1;
+            obs = next;
+        }
+        if transitions.is_empty() {
+            return Ok(());
+        }
+        self.progress.kept += 1;
+        sink.episode(seed, variant, &intentions, &transitions)
+    }
+}
