@@ -148,6 +148,9 @@ pub struct Collection {
     pub seed: u64,
     /// Give up after this many episodes (a safety net against an expert that never succeeds).
     pub max_episodes: u64,
+    /// Set (e.g. by a SIGINT/SIGTERM handler) to stop after the current episode; the bag is
+    /// finished normally.
+    pub stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// What a collection did.
@@ -175,7 +178,8 @@ pub fn collect(c: &Collection, demonstrator: &mut dyn crate::guide::Demonstrator
     let start = std::time::Instant::now();
     let mut last_report = std::time::Instant::now();
     {
-        while !guide.done() && guide.progress().episodes < c.max_episodes && !demonstrator.stop_requested() {
+        let stopped = || c.stop.load(std::sync::atomic::Ordering::Relaxed);
+        while !guide.done() && guide.progress().episodes < c.max_episodes && !demonstrator.stop_requested() && !stopped() {
             guide.run_episode(&mut env, demonstrator, &mut sink)?;
             if last_report.elapsed().as_secs_f64() > 2.0 {
                 last_report = std::time::Instant::now();
@@ -184,6 +188,9 @@ pub fn collect(c: &Collection, demonstrator: &mut dyn crate::guide::Demonstrator
                 log::info!("{} episodes ({} kept), {} steps: {}", p.episodes, p.kept, p.steps, pairs.join(", "));
             }
         }
+    }
+    if c.stop.load(std::sync::atomic::Ordering::Relaxed) {
+        log::info!("stopping early on request; finishing the bag");
     }
     let progress = guide.progress().clone();
     let metadata = sink.finish()?;

@@ -52,7 +52,16 @@ pub fn run(args: ExpertArgs) -> Result<ExitCode> {
         }
         _ => Protocol::FreePlay { pairs_per_task: args.pairs_per_task, episode_steps: args.free_play_steps },
     };
-    let collection = Collection { main, protocol, out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes };
+    // SIGINT/SIGTERM stop the collection after the current episode and finish the bag.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    std::thread::Builder::new().name("signals".into()).spawn(move || {
+        if let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() {
+            rt.block_on(lfgp_runtime::shutdown_signal());
+            flag.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    })?;
+    let collection = Collection { main, protocol, out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
     let mut experts = ScriptedDemonstrator::new(args.noise, args.seed);
     let summary = collect(&collection, &mut experts)?;
     let p = &summary.progress;

@@ -59,3 +59,19 @@ fn free_play_chains_intentions_without_resets() {
     }
     std::fs::remove_dir_all(&root).ok();
 }
+
+#[test]
+fn sigterm_stops_a_collection_with_a_finished_bag() {
+    let root = std::env::temp_dir().join(format!("lfgp-expert-term-{}", std::process::id()));
+    std::fs::create_dir_all(&root).unwrap();
+    let out = root.join("big");
+    let child = lfgp(0, &["expert", "--main-task", "stack", "--pairs-per-task", "100000", "--out", out.to_str().unwrap()]).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let (stdout, stderr) = terminate(child);
+    assert!(stdout.starts_with("expert episodes="), "the collection reports what it kept: {stdout}\n{stderr}");
+    assert!(stderr.contains("SIGTERM"), "{stderr}");
+    // Finished normally: it passes the check without recovery.
+    let check = wait_bounded(lfgp(0, &["bag", "check", out.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag check");
+    assert!(check.status.success(), "{:?}", text(&check));
+    std::fs::remove_dir_all(&root).ok();
+}
