@@ -83,17 +83,16 @@ impl Qos {
         Qos { durability: Durability::TransientLocal, ..self }
     }
 
-    /// The QoS the suite's interface contract gives a topic, looked up by the topic's last path
-    /// segment (`/actor_3/intention` → `intention`); rclcpp's default for anything else.
+    /// The QoS the suite's interface contract gives a topic ([`lfgp_msgs::contract`], the same
+    /// table the nodes publish with), looked up by the topic's last path segment
+    /// (`/actor_3/intention` → `intention`); rclcpp's default for anything else.
     pub fn for_lfgp_topic(topic: &str) -> Self {
-        let name = topic.trim_end_matches('/').rsplit('/').next().unwrap_or(topic);
-        match name {
-            "observation" | "command" | "task_status" => Qos::reliable(100),
-            "intention" => Qos::reliable(10).transient_local(),
-            "policy_checkpoint" | "tf_static" | "robot_description" => Qos::reliable(1).transient_local(),
-            "eval" => Qos::reliable(100).transient_local(),
-            "joint_states" => Qos::best_effort(10),
-            _ => Qos::default(),
+        match lfgp_msgs::contract::for_topic(topic) {
+            Some(q) => {
+                let base = if q.reliable { Qos::reliable(q.depth) } else { Qos::best_effort(q.depth) };
+                if q.transient_local { base.transient_local() } else { base }
+            }
+            None => Qos::default(),
         }
     }
 

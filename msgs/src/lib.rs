@@ -27,6 +27,7 @@
 #![warn(missing_docs)]
 
 pub mod cdr;
+pub mod contract;
 mod error;
 pub mod idl;
 pub mod registry;

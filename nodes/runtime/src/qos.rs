@@ -1,6 +1,8 @@
-//! The QoS profile of every topic in the contract, in one place. ros2-client's own defaults
-//! (best effort, keep-last 1 for subscriptions) are not ROS 2's, so nothing uses them.
+//! The DDS QoS profile of every topic, built from the contract table in
+//! [`lfgp_msgs::contract`] (which the bag writer uses too). ros2-client's own defaults (best
+//! effort, keep-last 1 for subscriptions) are not ROS 2's, so nothing uses them.
 
+use lfgp_msgs::contract::{self, TopicQos};
 use ros2_client::{
     qos::{Durability, History, Liveliness, Reliability, WhenFull},
     QosProfile,
@@ -11,11 +13,12 @@ use std::time::Duration;
 /// `max_blocking_time`).
 pub const MAX_BLOCKING: Duration = Duration::from_millis(100);
 
-const fn profile(reliability: Reliability, durability: Durability, depth: usize) -> QosProfile {
+/// The DDS profile of a contract entry.
+pub const fn profile(q: TopicQos) -> QosProfile {
     QosProfile {
-        reliability,
-        durability,
-        history: History::KeepLast { depth },
+        reliability: if q.reliable { Reliability::Reliable { when_full: WhenFull::Wait(MAX_BLOCKING) } } else { Reliability::BestEffort },
+        durability: if q.transient_local { Durability::TransientLocal } else { Durability::Volatile },
+        history: History::KeepLast { depth: q.depth as usize },
         deadline: None,
         lifespan: None,
         liveliness: Liveliness::Automatic,
@@ -23,59 +26,57 @@ const fn profile(reliability: Reliability, durability: Durability, depth: usize)
     }
 }
 
-const RELIABLE: Reliability = Reliability::Reliable { when_full: WhenFull::Wait(MAX_BLOCKING) };
-
 /// The ROS 2 default profile: reliable, volatile, keep-last 10.
 pub const fn ros_default() -> QosProfile {
-    profile(RELIABLE, Durability::Volatile, 10)
+    profile(contract::ROS_DEFAULT)
 }
 
 /// `observation`, `command`, `task_status`: reliable, volatile, keep-last 100.
 pub const fn control_stream() -> QosProfile {
-    profile(RELIABLE, Durability::Volatile, 100)
+    profile(contract::CONTROL_STREAM)
 }
 
 /// `intention`: reliable, transient-local, keep-last 10, so a late joiner learns the active one.
 pub const fn intention() -> QosProfile {
-    profile(RELIABLE, Durability::TransientLocal, 10)
+    profile(contract::INTENTION)
 }
 
 /// `policy_checkpoint`: reliable, transient-local, keep-last 1 (the latest weights only).
 pub const fn policy_checkpoint() -> QosProfile {
-    profile(RELIABLE, Durability::TransientLocal, 1)
+    profile(contract::POLICY_CHECKPOINT)
 }
 
 /// `eval`: reliable, transient-local, keep-last 100 (the report history).
 pub const fn eval_report() -> QosProfile {
-    profile(RELIABLE, Durability::TransientLocal, 100)
+    profile(contract::EVAL_REPORT)
 }
 
 /// `joint_states`: best effort, keep-last 10 (a sensor stream; RViz reads it best effort).
 pub const fn joint_states() -> QosProfile {
-    profile(Reliability::BestEffort, Durability::Volatile, 10)
+    profile(contract::JOINT_STATES)
 }
 
 /// `/tf`: tf2's broadcaster default, reliable, volatile, keep-last 100.
 pub const fn tf() -> QosProfile {
-    profile(RELIABLE, Durability::Volatile, 100)
+    profile(contract::TF)
 }
 
 /// `/tf_static` and `robot_description`: reliable, transient-local, keep-last 1 (latched).
 pub const fn latched() -> QosProfile {
-    profile(RELIABLE, Durability::TransientLocal, 1)
+    profile(contract::LATCHED)
 }
 
 /// `wrench`, `markers`: reliable, volatile, keep-last 10.
 pub const fn visualisation() -> QosProfile {
-    profile(RELIABLE, Durability::Volatile, 10)
+    profile(contract::VISUALISATION)
 }
 
 /// `/clock`: rclcpp's `ClockQoS`, best effort, keep-last 1.
 pub const fn clock() -> QosProfile {
-    profile(Reliability::BestEffort, Durability::Volatile, 1)
+    profile(contract::CLOCK)
 }
 
 /// `/rosout`: reliable, transient-local, keep-last 1000 (what rcl uses).
 pub const fn rosout() -> QosProfile {
-    profile(RELIABLE, Durability::TransientLocal, 1000)
+    profile(contract::ROSOUT)
 }
