@@ -104,7 +104,7 @@ impl BatchEnv {
             let thread = std::thread::Builder::new()
                 .name(format!("lfgp-sim-{}", k + 1))
                 .spawn(move || worker_loop(envs, worker_slot))
-                .map_err(|e| crate::SimError::Urdf(format!("cannot start a simulation thread: {e}")))?;
+                .map_err(|e| crate::SimError::Thread(e.to_string()))?;
             workers.push(Worker { slot, thread: Some(thread), len });
         }
         Ok(BatchEnv { local, workers, generation: 0, len: n })

@@ -16,9 +16,9 @@ pub enum SimError {
     /// An action containing NaN or infinity.
     #[error("action {0:?} is not finite")]
     NonFiniteAction([f32; 4]),
-    /// Writing a picture failed.
-    #[error("render: {0}")]
-    Render(String),
+    /// A simulation worker thread could not be started.
+    #[error("cannot start a simulation thread: {0}")]
+    Thread(String),
 }
 
 /// `Result` with [`SimError`].

@@ -141,7 +141,6 @@ pub struct SimWorld {
     finger_links: [usize; 2],
     multibody: MultibodyIndex,
     link7: RigidBodyHandle,
-    fingers: [RigidBodyHandle; 2],
     blocks: [RigidBodyHandle; 2],
     block_colliders: [ColliderHandle; 2],
     link7_to_tcp: Isometry3<f64>,
@@ -289,7 +288,6 @@ impl SimWorld {
             finger_links,
             multibody,
             link7,
-            fingers: [fingers[0], fingers[1]],
             blocks: [block_handles[0], block_handles[1]],
             block_colliders: [block_colliders[0], block_colliders[1]],
             link7_to_tcp: model.link7_to_hand * model.hand_to_tcp,
@@ -471,11 +469,6 @@ impl SimWorld {
     /// The wrist (flange) frame pose.
     pub fn flange_pose(&self) -> Isometry3<f64> {
         from_pose(self.body(self.link7).position()) * self.link7_to_flange
-    }
-
-    /// Poses of the robot's bodies for visualisation: link7 (hand) and the two fingers.
-    pub fn gripper_poses(&self) -> [Isometry3<f64>; 3] {
-        [from_pose(self.body(self.link7).position()), from_pose(self.body(self.fingers[0]).position()), from_pose(self.body(self.fingers[1]).position())]
     }
 
     /// Block 0 (blue) or 1 (green).
