@@ -47,8 +47,21 @@ pub const BLOCK_INERTIA_SCALE: f64 = 3.0;
 /// Centre height of a block resting on the floor.
 pub const BLOCK_REST_Z: f64 = TRAY_FLOOR_Z + BLOCK_SIZE / 2.0;
 
-/// Lateral friction of the finger pads and the hand.
+/// Lateral friction of the hand (the reference's finger value).
 pub const GRIPPER_FRICTION: f64 = 1.0;
+/// Lateral friction of the finger pads (combined by product with the block's 0.7: 0.175).
+///
+/// The reference gives the fingers 1.0, but its pads are soft PyBullet contacts on mesh fingers,
+/// and there, as with real parallel grippers, a squeeze turns a block that is some degrees off
+/// square flush with the pads. Our pads are rigid 2 cm boxes that each touch a turned block at
+/// one edge: the squeeze's torque about the block's centre has to overcome the pads' friction
+/// acting at about twice its lever arm, so the largest yaw a squeeze squares falls as friction
+/// rises. Measured (block yaw before → after a squeeze, 20° to 44° in 2–4° steps): pad 0.7
+/// (combined 0.49) squares up to 24°, 0.5 up to 28°, 0.4 up to 32°, 0.3 up to 34°, 0.25 up to
+/// 36° (38° stays at 36°), 0.2 up to 38°, each to within about 0.6°; rigid theory gives
+/// 45° − atan(0.175) ≈ 35° for 0.25. Holding is unaffected: 2 × 20 N × 0.175 = 7 N ≫ the 1 N
+/// weight, and every scripted expert keeps its success rate (README table).
+pub const PAD_FRICTION: f64 = 0.25;
 /// Lateral friction of the other robot links.
 pub const ARM_FRICTION: f64 = 0.5;
 

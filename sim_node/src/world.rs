@@ -4,8 +4,9 @@
 //!
 //! Settings that make grasping and insertion behave (found by trying, see the simulation notes):
 //! a small prediction distance (2 mm) so the 0.5 mm slot clearance is not blocked by speculative
-//! contacts, stiff contacts (120 Hz) so a 20 N squeeze does not sink the pads into the block, and
-//! coupled fingers so a grasped block does not drift sideways.
+//! contacts, stiff contacts (120 Hz) so a 20 N squeeze does not sink the pads into the block,
+//! coupled fingers so a grasped block does not drift sideways, and finger pads of friction 0.25
+//! ([`PAD_FRICTION`]) so that a squeeze squares a turned block, as parallel pads do.
 
 use crate::robot::{link, PandaModel, Shape, ARM_DOF};
 use crate::scene::*;
@@ -249,7 +250,7 @@ impl SimWorld {
         for (k, joint) in model.fingers.iter().enumerate() {
             let index = link::LEFT_FINGER + k;
             let body = world.insert_body(RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false).additional_mass_properties(mass_properties(model, index)));
-            add_colliders(&mut world, body, index, &Isometry3::identity(), tag::GRIPPER, GRIPPER_FRICTION);
+            add_colliders(&mut world, body, index, &Isometry3::identity(), tag::GRIPPER, PAD_FRICTION);
             let basis = GenericJoint::complete_ang_frame(to_vec(&joint.axis));
             let j = GenericJointBuilder::new(JointAxesMask::LOCKED_PRISMATIC_AXES)
                 .local_frame1(to_pose(&(model.link7_to_hand * joint.origin)) * Pose::from_rotation(basis))
@@ -545,5 +546,60 @@ impl SimWorld {
         }
         let inv = flange.rotation.inverse();
         (inv * force, inv * torque)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::motion::{Waypoint, WaypointFollower};
+    use crate::scene::BLOCK_REST_Z;
+    use crate::{EnvConfig, PlayEnv, ResetVariant, Task};
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+    /// Yaw of a block about the vertical, folded into [−45°, 45°) by the cube's symmetry (°).
+    fn folded_yaw_deg(rotation: &UnitQuaternion<f64>) -> f64 {
+        let x = rotation * Vector3::x();
+        let yaw = x.y.atan2(x.x).to_degrees().rem_euclid(90.0);
+        if yaw >= 45.0 { yaw - 90.0 } else { yaw }
+    }
+
+    /// Grasps a block lying at `yaw_deg` with the tool 1 cm above its centre and returns its
+    /// yaw once the fingers have settled on it (°).
+    fn yaw_after_squeeze(yaw_deg: f64) -> f64 {
+        let cfg = EnvConfig { tasks: crate::tasks::task_list(Task::Insert), ..EnvConfig::default() };
+        let mut env = PlayEnv::new(cfg, 3).expect("the robot model loads");
+        env.reset(3, ResetVariant::Default);
+        let block = Isometry3::from_parts(Translation3::new(0.0, 0.5, BLOCK_REST_Z), UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw_deg.to_radians()));
+        env.set_block_pose(0, &block);
+        env.set_block_pose(1, &Isometry3::from_parts(Translation3::new(-0.1, 0.62, BLOCK_REST_Z), UnitQuaternion::identity()));
+        let grasp = [0.0, 0.5, BLOCK_REST_Z + 0.01];
+        let mut follower = WaypointFollower::new(vec![
+            Waypoint::new([grasp[0], grasp[1], grasp[2] + 0.06], false, 1),
+            Waypoint { tolerance: 0.001, ..Waypoint::new(grasp, false, 1) },
+        ]);
+        for _ in 0..80 {
+            let action = follower.action(env.observation());
+            env.step(action).expect("finite action");
+            if follower.done() {
+                break;
+            }
+        }
+        assert!(follower.done(), "the tool did not reach the grasp pose");
+        for _ in 0..10 {
+            env.step([0.0, 0.0, 0.0, 1.0]).expect("finite action");
+        }
+        folded_yaw_deg(&env.world().block(0).rotation)
+    }
+
+    /// Parallel pads squeeze a block that lies up to about 35° off square flush with them; one
+    /// near its diagonal (40°) stays where it is, held by the pads' friction.
+    #[test]
+    fn a_squeeze_squares_a_turned_block_up_to_about_35_degrees() {
+        for yaw in [-34.0, -20.0, -10.0, 5.0, 15.0, 22.0, 30.0] {
+            let after = yaw_after_squeeze(yaw);
+            assert!(after.abs() < 1.2, "a block at {yaw}° ends at {after:.2}° after the squeeze");
+        }
+        let diagonal = yaw_after_squeeze(40.0);
+        assert!(diagonal.abs() > 30.0, "a block at 40° ends at {diagonal:.2}°");
     }
 }

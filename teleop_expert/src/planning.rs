@@ -43,8 +43,9 @@ fn half_width_y(block: &BlockView) -> f64 {
 }
 
 /// Yaw beyond which a pad meeting a block's face (rather than its corner) presses on a face
-/// steeper than the pads' friction cone (the pad–block friction is 0.7, about 35°) and squeezes
-/// the block out (rad).
+/// steeper than the pads' friction cone and squeezes the block out (rad). Tuned when the
+/// pad–block friction was 0.7 (a 35° cone); with the present 0.175 (10°) every expert that
+/// grasps still meets its rate with it.
 const FACE_GRIP_LIMIT_YAW: f64 = 30.0 * std::f64::consts::PI / 180.0;
 
 /// Whether pads displaced by `dx` along x still grip the block: always for a block turned less

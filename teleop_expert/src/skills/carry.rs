@@ -45,6 +45,9 @@ const LOWER_START_XY: f64 = 0.01;
 /// Until the block is within its horizontal tolerance it stays this far above its goal (m), by
 /// default.
 const LOWER_HOLD_OFF: f64 = 0.008;
+/// How far below its resting height an inserted block's centre must be to count as inside the
+/// slot's walls (m).
+const SLOT_ENTRY_DEPTH: f64 = 0.0015;
 /// A carried assembly (block and closed pads) reaches at most this far from the block centre
 /// on the tray plane (m): half a block diagonal plus a pad thickness.
 const CARRIED_REACH: f64 = BLOCK_HALF * std::f64::consts::SQRT_2 + PAD_THICKNESS;
@@ -147,15 +150,19 @@ impl Carry {
             }
             CarryPhase::Lower => {
                 let z_error = held.position[2] - goal[2];
-                if z_error.abs() < self.z_tolerance && xy_error < self.xy_tolerance {
+                // A block already partly inside a slot is guided by its walls: it keeps going
+                // down even if (noisy) motion takes it off the tolerance for a step.
+                let entered_slot = self.insertion_yaw_limit.is_some() && held.position[2] < BLOCK_REST_Z - SLOT_ENTRY_DEPTH;
+                if z_error.abs() < self.z_tolerance && (xy_error < self.xy_tolerance || entered_slot) {
                     return SkillStatus::Done;
                 }
                 let square = self.insertion_yaw_limit.is_none_or(|limit| held.yaw().abs() <= limit);
-                let aligned = xy_error < self.xy_tolerance && square;
+                let aligned = (xy_error < self.xy_tolerance && square) || entered_slot;
                 if aligned && z_error > 0.0 && self.stall.update(view.tool[2]) >= STALL_STEPS {
                     // Touched down early: on an uneven base that is good enough to let go; a
-                    // block meant to go into a slot is caught on its rim.
-                    return if self.insertion_yaw_limit.is_some() { SkillStatus::Failed } else { SkillStatus::Done };
+                    // block meant to go into a slot is caught on its rim, unless it is already
+                    // inside the walls (then it is let go, to be pressed down).
+                    return if self.insertion_yaw_limit.is_some() && !entered_slot { SkillStatus::Failed } else { SkillStatus::Done };
                 }
                 let z = if aligned { goal[2] } else { goal[2] + self.lower_hold_off };
                 let target = tool_for([goal[0], goal[1], z]);

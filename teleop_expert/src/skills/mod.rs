@@ -212,9 +212,45 @@ impl Sweep {
     }
 }
 
+/// Presses straight down with the closed fingertips until the commanded tool is at `bottom_z`
+/// (or for at most 20 steps): seats a block that the pads left caught
+/// part-way into a slot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Press {
+    /// Where to press (tool x, y; m).
+    pub xy: Vec2,
+    /// Lowest tool height (m).
+    pub bottom_z: f64,
+    /// Speed cap (action units).
+    pub speed: f64,
+    steps: u32,
+}
+
+/// A press gives up after this many steps.
+const PRESS_TIMEOUT_STEPS: u32 = 20;
+
+impl Press {
+    /// Presses at `xy` down to `bottom_z`.
+    pub fn new(xy: Vec2, bottom_z: f64, speed: f64) -> Press {
+        Press { xy, bottom_z, speed, steps: 0 }
+    }
+
+    /// One control step.
+    pub fn step(&mut self, view: &SceneView) -> SkillStatus {
+        self.steps += 1;
+        if self.steps > PRESS_TIMEOUT_STEPS || view.commanded_tool[2] <= self.bottom_z + DEAD_BAND {
+            return SkillStatus::Done;
+        }
+        let target = [self.xy[0], self.xy[1], self.bottom_z];
+        SkillStatus::Running(action(servo(view.commanded_tool, target, self.speed, DEAD_BAND / 4.0), GRIP_CLOSE))
+    }
+}
+
 /// Any skill.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Skill {
+    /// See [`Press`].
+    Press(Press),
     /// See [`Grasp`].
     Grasp(Grasp),
     /// See [`Carry`].
@@ -239,6 +275,7 @@ impl Skill {
             Skill::Carry(s) => s.step(view),
             Skill::Release(s) => s.step(view),
             Skill::Hover(s) => s.step(view),
+            Skill::Press(s) => s.step(view),
             Skill::Push(s) => s.step(view),
             Skill::Sweep(s) => s.step(view),
             Skill::TurnPush(s) => s.step(view),
