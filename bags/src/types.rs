@@ -11,45 +11,56 @@ fn decode_as<T: RosMessage>(bytes: &[u8]) -> lfgp_msgs::Result<()> {
     lfgp_msgs::cdr::from_bytes::<T>(bytes).map(|_| ())
 }
 
+/// Calls the macro `$table` with every message type compiled into `lfgp_msgs`, as a
+/// comma-separated list of type paths: the one list of those types, for every per-type table
+/// (this crate's decoders, the `lfgp` CLI's type-erased publishers and subscriptions).
+/// `tests/types.rs` checks it covers the registry.
+#[macro_export]
+macro_rules! with_message_types {
+    ($table:ident) => {
+        $table![
+        ::lfgp_msgs::builtin_interfaces::msg::Duration,
+        ::lfgp_msgs::builtin_interfaces::msg::Time,
+        ::lfgp_msgs::geometry_msgs::msg::Point,
+        ::lfgp_msgs::geometry_msgs::msg::Pose,
+        ::lfgp_msgs::geometry_msgs::msg::Quaternion,
+        ::lfgp_msgs::geometry_msgs::msg::Transform,
+        ::lfgp_msgs::geometry_msgs::msg::TransformStamped,
+        ::lfgp_msgs::geometry_msgs::msg::Vector3,
+        ::lfgp_msgs::geometry_msgs::msg::Wrench,
+        ::lfgp_msgs::geometry_msgs::msg::WrenchStamped,
+        ::lfgp_msgs::msg::Command,
+        ::lfgp_msgs::msg::EvalReport,
+        ::lfgp_msgs::msg::Intention,
+        ::lfgp_msgs::msg::Observation,
+        ::lfgp_msgs::msg::PolicyCheckpoint,
+        ::lfgp_msgs::msg::StepId,
+        ::lfgp_msgs::msg::TaskStatus,
+        ::lfgp_msgs::srv::ResetEnvRequest,
+        ::lfgp_msgs::srv::ResetEnvResponse,
+        ::lfgp_msgs::rosgraph_msgs::msg::Clock,
+        ::lfgp_msgs::sensor_msgs::msg::CompressedImage,
+        ::lfgp_msgs::sensor_msgs::msg::JointState,
+        ::lfgp_msgs::std_msgs::msg::ColorRGBA,
+        ::lfgp_msgs::std_msgs::msg::Header,
+        ::lfgp_msgs::std_msgs::msg::String,
+        ::lfgp_msgs::tf2_msgs::msg::TFMessage,
+        ::lfgp_msgs::visualization_msgs::msg::Marker,
+        ::lfgp_msgs::visualization_msgs::msg::MarkerArray,
+        ::lfgp_msgs::visualization_msgs::msg::MeshFile,
+        ::lfgp_msgs::visualization_msgs::msg::UVCoordinate,
+        ]
+    };
+}
+
 macro_rules! table {
     ($($t:ty),* $(,)?) => {
         &[$((<$t as RosMessage>::TYPE_NAME, decode_as::<$t> as DecodeFn)),*]
     };
 }
 
-/// Every generated message type with its decoder. `tests/types.rs` checks this covers the registry.
-static TYPES: &[(&str, DecodeFn)] = table![
-    lfgp_msgs::builtin_interfaces::msg::Duration,
-    lfgp_msgs::builtin_interfaces::msg::Time,
-    lfgp_msgs::geometry_msgs::msg::Point,
-    lfgp_msgs::geometry_msgs::msg::Pose,
-    lfgp_msgs::geometry_msgs::msg::Quaternion,
-    lfgp_msgs::geometry_msgs::msg::Transform,
-    lfgp_msgs::geometry_msgs::msg::TransformStamped,
-    lfgp_msgs::geometry_msgs::msg::Vector3,
-    lfgp_msgs::geometry_msgs::msg::Wrench,
-    lfgp_msgs::geometry_msgs::msg::WrenchStamped,
-    lfgp_msgs::msg::Command,
-    lfgp_msgs::msg::EvalReport,
-    lfgp_msgs::msg::Intention,
-    lfgp_msgs::msg::Observation,
-    lfgp_msgs::msg::PolicyCheckpoint,
-    lfgp_msgs::msg::StepId,
-    lfgp_msgs::msg::TaskStatus,
-    lfgp_msgs::srv::ResetEnvRequest,
-    lfgp_msgs::srv::ResetEnvResponse,
-    lfgp_msgs::rosgraph_msgs::msg::Clock,
-    lfgp_msgs::sensor_msgs::msg::CompressedImage,
-    lfgp_msgs::sensor_msgs::msg::JointState,
-    lfgp_msgs::std_msgs::msg::ColorRGBA,
-    lfgp_msgs::std_msgs::msg::Header,
-    lfgp_msgs::std_msgs::msg::String,
-    lfgp_msgs::tf2_msgs::msg::TFMessage,
-    lfgp_msgs::visualization_msgs::msg::Marker,
-    lfgp_msgs::visualization_msgs::msg::MarkerArray,
-    lfgp_msgs::visualization_msgs::msg::MeshFile,
-    lfgp_msgs::visualization_msgs::msg::UVCoordinate,
-];
+/// Every generated message type with its decoder.
+static TYPES: &[(&str, DecodeFn)] = with_message_types!(table);
 
 /// The names of all types [`decode`] knows, `pkg/msg/Name`.
 pub fn known_types() -> impl Iterator<Item = &'static str> {

@@ -4,5 +4,25 @@
 //! recycle; 45-step period), plus the `policy_node` that answers each `observation` with a
 //! `command` labelled by the active intention and announces switches on `intention`.
 //!
-//! Status: the crate exists so the workspace has its promised layout; its contents arrive with
-//! the learning-core and end-to-end issues and are not implemented yet.
+//! Networks (candle, CPU by default; the `cuda` feature adds candle's CUDA backend):
+//! - [`MultitaskActorCritic`]: LfGP's shared trunk, per-task policy heads and twin Q heads;
+//! - [`DacNets`]: the single-task DAC baseline's separate policy and Q networks;
+//! - [`SquashedGaussian`]: the tanh-squashed Gaussian both output;
+//! - [`Noise`]: the seeded, checkpointable host RNG every stochastic draw comes from.
+#![warn(missing_docs)]
+
+mod actor_critic;
+mod dac_nets;
+mod device;
+mod layers;
+mod noise;
+mod squashed_gaussian;
+pub mod node;
+pub mod schedulers;
+
+pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
+pub use dac_nets::{DacNets, DacNetsConfig};
+pub use device::select_device;
+pub use layers::{Activation, Linear, Mlp, Weights, add_row, mul_row, tanh};
+pub use noise::{Noise, NoiseState};
+pub use squashed_gaussian::{MIN_STD, SquashedGaussian, SquashedSample, softplus};

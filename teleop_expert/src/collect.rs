@@ -51,7 +51,14 @@ fn stamp(ns: u64) -> Time {
 impl BagSink {
     /// Creates the bag directory `dir` (which must not exist) for a collection.
     pub fn create(dir: &Path, main: Task, guide_tasks: Vec<Task>, env_tasks: Vec<Task>, protocol: &str, seed: u64, env: &str) -> anyhow::Result<BagSink> {
-        let options = WriterOptions::default()
+        Self::create_with(dir, main, guide_tasks, env_tasks, protocol, seed, env, WriterOptions::default())
+    }
+
+    /// Like [`BagSink::create`], with the writer's compression and split settings from `base`
+    /// (its `custom_data` gains the collection's entries).
+    #[allow(clippy::too_many_arguments)]
+    pub fn create_with(dir: &Path, main: Task, guide_tasks: Vec<Task>, env_tasks: Vec<Task>, protocol: &str, seed: u64, env: &str, base: WriterOptions) -> anyhow::Result<BagSink> {
+        let options = base
             .custom("environment", "lfgp_panda_play_insert_tray")
             .custom("main_task", main.name())
             .custom("protocol", protocol)
@@ -168,12 +175,17 @@ pub struct CollectionSummary {
 
 /// Runs a collection with the simulator in process and a demonstrator; writes the bag.
 pub fn collect(c: &Collection, demonstrator: &mut dyn crate::guide::Demonstrator) -> anyhow::Result<CollectionSummary> {
+    collect_with(c, WriterOptions::default(), demonstrator)
+}
+
+/// Like [`collect`], with the bag writer's compression and split settings from `options`.
+pub fn collect_with(c: &Collection, options: WriterOptions, demonstrator: &mut dyn crate::guide::Demonstrator) -> anyhow::Result<CollectionSummary> {
     use crate::guide::Guide;
     let tasks = if c.main == Task::UnstackStack { lfgp_sim::tasks::unstack_stack_expert_tasks() } else { lfgp_sim::tasks::task_list(c.main) };
     let guide_tasks = lfgp_sim::tasks::task_list(c.main);
     let cfg = lfgp_sim::EnvConfig { tasks: tasks.clone(), ..lfgp_sim::EnvConfig::default() };
     let mut env = PlayEnv::new(cfg, c.seed)?;
-    let mut sink = BagSink::create(&c.out, c.main, guide_tasks.clone(), tasks, c.protocol.name(), c.seed, "/lfgp")?;
+    let mut sink = BagSink::create_with(&c.out, c.main, guide_tasks.clone(), tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
     let mut guide = Guide::new(c.main, guide_tasks.clone(), c.protocol.clone(), c.seed);
     let start = std::time::Instant::now();
     let mut last_report = std::time::Instant::now();

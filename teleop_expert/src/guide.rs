@@ -25,6 +25,18 @@ pub trait Environment {
     fn step(&mut self, action: [f32; 4]) -> anyhow::Result<Outcome>;
     /// The tasks whose success `step` reports, in order.
     fn tasks(&self) -> Vec<Task>;
+    /// One control step, with the task label and `source` the command carries. A live
+    /// environment puts them on its `command` topic; by default they are only recorded.
+    fn step_labelled(&mut self, action: [f32; 4], task: Task, source: &str) -> anyhow::Result<Outcome> {
+        let _ = (task, source);
+        self.step(action)
+    }
+    /// The guide announces an intention as it starts (after a reset, or at a switch in free
+    /// play), before the first step of it; a live environment publishes it on `intention`.
+    fn announce(&mut self, intention: &IntentionEvent) -> anyhow::Result<()> {
+        let _ = intention;
+        Ok(())
+    }
 }
 
 /// What one control step gives back.
@@ -260,6 +272,7 @@ impl Guide {
         let mut transitions = Vec::new();
         let mut succeeded = false;
         let mut active = if pre_steps > 0 { pre_task } else { task };
+        env.announce(&IntentionEvent { episode, step: 0, task, probabilities: self.uniform() })?;
         expert.begin(active, &obs);
         for step in 0..limit {
             if step == pre_steps && pre_steps > 0 {
@@ -270,13 +283,13 @@ impl Guide {
             if expert.stop_requested() {
                 return Ok(());
             }
-            let outcome = env.step(action)?;
+            let source = if active == task { expert.source() } else { format!("{}:{}", expert.source(), active.name()) };
+            let outcome = env.step_labelled(action, task, &source)?;
             self.progress.steps += 1;
             let next = outcome.observation;
             let done = active == task && Self::success_of(&env_tasks, &outcome.success, task);
             let in_pre = step < pre_steps;
             if !in_pre || keep_pre {
-                let source = if active == task { expert.source() } else { format!("{}:{}", expert.source(), active.name()) };
                 transitions.push(Transition { episode, step, observation: obs, action, next_observation: next, task, source, success: outcome.success, reward: outcome.reward });
             }
             obs = next;
@@ -323,15 +336,17 @@ impl Guide {
         for step in 0..episode_steps {
             if step % FREE_PLAY_PERIOD == 0 {
                 index = self.rng.random_range(0..self.tasks.len());
+                let intention = IntentionEvent { episode, step, task: self.tasks[index], probabilities: self.uniform() };
+                env.announce(&intention)?;
                 expert.begin(self.tasks[index], &obs);
-                intentions.push(IntentionEvent { episode, step, task: self.tasks[index], probabilities: self.uniform() });
+                intentions.push(intention);
             }
             let task = self.tasks[index];
             let action = expert.act(task, &obs);
             if expert.stop_requested() {
                 break;
             }
-            let outcome = env.step(action)?;
+            let outcome = env.step_labelled(action, task, &expert.source())?;
             self.progress.steps += 1;
             let next = outcome.observation;
             transitions.push(Transition { episode, step, observation: obs, action, next_observation: next, task, source: expert.source(), success: outcome.success, reward: outcome.reward });

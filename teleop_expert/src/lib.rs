@@ -10,17 +10,23 @@
 //!
 //! - [`guide`]: guided play, the reference protocol and free play, over any environment and demonstrator;
 //! - [`scripted`]: the experts as the guide's demonstrator; [`collect`]: in-process collection into a bag.
+//! - [`ros_env`]: the guide against a live environment over DDS, recording what crossed the wire;
+//! - [`cli`]: the collection's command line, shared by `lfgp expert` and `teleop_expert`.
+//! - [`teleop`]: a person at the keyboard as the demonstrator, in a terminal interface.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod collect;
 pub mod evaluation;
 pub mod experts;
 pub mod guide;
 pub mod motion;
 pub mod planning;
+pub mod ros_env;
 pub mod scripted;
 pub mod scene_view;
 pub mod skills;
+pub mod teleop;
 
 pub use evaluation::{measure_success, EpisodeOutcome, EpisodeProtocol};
 pub use experts::{expert_for, ActionNoise, Expert, NoisyExpert, SkillExpert, SkillPolicy};

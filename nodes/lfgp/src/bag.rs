@@ -1,4 +1,5 @@
-//! `lfgp bag info|check`: inspect and verify rosbag2 MCAP bags (and salvage a killed recording).
+//! `lfgp bag info|check|play|record`: inspect and verify rosbag2 MCAP bags (and salvage a killed
+//! recording), replay them onto topics, record a running system.
 
 use anyhow::{Context as _, Result};
 use std::path::PathBuf;
@@ -22,11 +23,18 @@ pub enum BagCommand {
         #[arg(long)]
         recover: bool,
     },
+    /// Publish a bag's messages onto their topics (recorded timing and QoS; --rate, --loop,
+    /// --lockstep, --topics, remaps).
+    Play(crate::bag_play::PlayArgs),
+    /// Record topics of a running system (--topics ... or --all) into a new bag directory.
+    Record(crate::bag_record::RecordArgs),
 }
 
 /// Entry point of `lfgp bag`.
-pub fn run(command: BagCommand) -> Result<ExitCode> {
+pub fn run(command: BagCommand, ros_args: lfgp_runtime::RosArgs) -> Result<ExitCode> {
     match command {
+        BagCommand::Play(args) => crate::bag_play::run(args, ros_args),
+        BagCommand::Record(args) => crate::bag_record::run(args, ros_args),
         BagCommand::Info { path } => {
             let reader = lfgp_bags::BagReader::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
             print!("{}", reader.info()?);

@@ -55,7 +55,7 @@ async fn demo(args: DemoArgs, ros_args: RosArgs) -> Result<ExitCode> {
         .args(["sim", "--ros-args", "-r", &format!("__ns:={ns}"), "-p", &format!("seed:={}", args.seed), "-p", "max_episodes:=1", "--log-level", "warn"])
         .spawn()
         .context("cannot start the simulator node")?;
-    let _sim = SimProcess(sim);
+    let mut sim = SimProcess(sim);
     eprintln!("simulator started in {ns}; driving it over DDS with a scripted stacking motion");
 
     let mut obs_stream = Box::pin(observations.async_stream());
@@ -66,10 +66,24 @@ async fn demo(args: DemoArgs, ros_args: RosArgs) -> Result<ExitCode> {
     let mut tasks: Vec<String> = Vec::new();
     let mut fired: Vec<bool> = Vec::new();
     loop {
-        let obs = match tokio::time::timeout(Duration::from_secs(20), obs_stream.next()).await {
-            Ok(Some(Ok((obs, _)))) => obs,
-            Ok(Some(Err(e))) => bail!("an observation did not decode: {e:?}"),
-            Ok(None) | Err(_) => bail!("no observation from the simulator on {} within 20 s", node.resolve("observation")?),
+        // The first observation waits for the simulator's start-up and DDS discovery, which take
+        // seconds on a loaded machine; later ones only for one lockstep re-publication.
+        let patience = if last_step.is_none() { Duration::from_secs(90) } else { Duration::from_secs(20) };
+        let waiting_since = std::time::Instant::now();
+        let obs = loop {
+            match tokio::time::timeout(Duration::from_secs(1), obs_stream.next()).await {
+                Ok(Some(Ok((obs, _)))) => break obs,
+                Ok(Some(Err(e))) => bail!("an observation did not decode: {e:?}"),
+                Ok(None) => bail!("the observation subscription on {} closed", node.resolve("observation")?),
+                Err(_) => {
+                    if let Some(status) = sim.0.try_wait().context("cannot poll the simulator process")? {
+                        bail!("the simulator exited ({status}) before the episode ended");
+                    }
+                    if waiting_since.elapsed() > patience {
+                        bail!("no observation from the simulator on {} within {} s", node.resolve("observation")?, patience.as_secs());
+                    }
+                }
+            }
         };
         if last_step == Some(obs.id.step) {
             continue; // the simulator re-published the pending observation

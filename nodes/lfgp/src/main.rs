@@ -4,11 +4,18 @@
 //! the rest is parsed by clap.
 
 mod bag;
+mod bag_play;
+mod bag_record;
+mod bag_types;
+mod bench_learner;
 mod bench_dds;
 mod bench_sim;
 mod demo;
 mod driver_check;
 mod expert;
+mod toy;
+mod policy;
+mod bench_loop;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -41,6 +48,12 @@ enum Command {
     /// Measure the suite's figures (release build); the last line is `key=value` pairs.
     #[command(subcommand)]
     Bench(Bench),
+    /// Worked toy examples of the paper (the six-state MDP).
+    #[command(subcommand)]
+    Toy(toy::ToyCommand),
+    /// The policy node (same as `policy_node`): observations in, commands and intentions out.
+    #[command(after_help = lfgp_runtime::help_text(&lfgp_policy::node::param_specs()))]
+    Policy,
 }
 
 #[derive(Debug, Subcommand)]
@@ -64,6 +77,10 @@ enum Bench {
     Sim(bench_sim::SimBenchArgs),
     /// Bag recording and reading speed.
     Bag(bag::BagBenchArgs),
+    /// Learner updates per second (LfGP or DAC, paper size), optionally against PyTorch.
+    Learner(bench_learner::LearnerBenchArgs),
+    /// Simulator and policy node in lockstep over DDS on loopback: control steps per second.
+    Loop(bench_loop::LoopArgs),
 }
 
 fn main() -> ExitCode {
@@ -79,12 +96,16 @@ fn main() -> ExitCode {
         Command::Bench(Bench::Dds(args)) => bench_dds::run(args, ros_args),
         Command::Bench(Bench::Sim(args)) => bench_sim::run(args),
         Command::Bench(Bench::Bag(args)) => bag::bench(args),
-        Command::Bag(command) => bag::run(command),
+        Command::Bench(Bench::Learner(args)) => bench_learner::run(args),
+        Command::Bag(command) => bag::run(command, ros_args),
         Command::Sim { action: None } => lfgp_sim::node::run(ros_args).map(|()| ExitCode::SUCCESS),
         Command::Sim { action: Some(SimAction::Render { seed, out }) } => render(seed, &out),
         Command::DriverCheck(args) => driver_check::run(args, ros_args),
         Command::Demo(args) => demo::run(args, ros_args),
-        Command::Expert(args) => expert::run(args),
+        Command::Expert(args) => expert::run(args, ros_args),
+        Command::Toy(command) => toy::run(command),
+        Command::Policy => policy::run(ros_args),
+        Command::Bench(Bench::Loop(args)) => bench_loop::run(args, ros_args),
     };
     match result {
         Ok(code) => code,

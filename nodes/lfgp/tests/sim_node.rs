@@ -99,7 +99,7 @@ fn demo_drives_the_simulator_over_dds_to_a_stack() {
     let dir = std::env::temp_dir().join(format!("lfgp-demo-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let png = dir.join("demo.png");
-    let out = wait_bounded(lfgp(77, &["demo", "--seed", "3", "--out", png.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(90), "demo");
+    let out = wait_bounded(lfgp(77, &["demo", "--seed", "3", "--out", png.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(180), "demo");
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("demo steps=360 stack_success=true"), "{stdout}");

@@ -1,0 +1,290 @@
+//! The SAC-X intention update (reference §6), for any [`ActorCritic`]: LfGP's multitask network
+//! (T tasks over a shared trunk) and DAC's separate networks (T = 1) run the same code.
+//!
+//! For a batch of `n` rows and per-task rewards `r` `(n, T)`:
+//! ```text
+//! a'_i, log π_i(a'_i|s') ~ π_i(s')                                  (current policy, no grad)
+//! y_i = r_i + γ · (min_j Q_targ,j,i(s', a'_i) − α_i · log π_i(a'_i|s'))   (no done masking)
+//! critic_loss = Σ_{b,i} [(Q1_i(s,a) − y_i)² + (Q2_i(s,a) − y_i)²] / n      → critic group (Q heads + trunk)
+//! ã_i ~ π_i(s) (reparameterised), Q through detached weights
+//! policy_loss = Σ_{b,i} (α_i · log π_i(ã_i|s) − min_j Q_j,i(s, ã_i)) / n  → policy heads
+//! alpha_loss  = Σ_{b,i} −α_i · (log π_i(ã_i|s) + H̄) / n, α_i = exp(log α_i) → log α
+//! targets ← (1 − τ) targets + τ online (trunk and Q heads)
+//! ```
+//! The critic steps first; the policy and α losses are then built on the stepped critic.
+//! Each group is clipped to gradient norm 10 separately.
+
+use crate::error::{LearnerError, Result};
+use crate::optimizer::{Adam, AdamConfig, polyak_update};
+use candle_core::{DType, Device, Tensor, Var};
+use lfgp_policy::{ActorCritic, Noise, Weights};
+
+/// SAC hyperparameters; `Default` is LfGP's (reference §6).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SacConfig {
+    /// Discount γ (0.99).
+    pub gamma: f64,
+    /// Polyak rate τ for the target critic (1e-4).
+    pub tau: f64,
+    /// Target entropy H̄, the same for every task (−4 = −action width).
+    pub target_entropy: f64,
+    /// Initial temperature α of every task (0.01).
+    pub initial_alpha: f64,
+    /// Policy heads: AdamW lr 1e-5, weight decay 0.01, clipped to norm 10.
+    pub policy_optimizer: AdamConfig,
+    /// Q heads and trunk: AdamW lr 3e-4, weight decay 0.01, clipped to norm 10.
+    pub critic_optimizer: AdamConfig,
+    /// log α: Adam lr 3e-4, no weight decay, clipped to norm 10.
+    pub alpha_optimizer: AdamConfig,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            gamma: 0.99,
+            tau: 1e-4,
+            target_entropy: -4.0,
+            initial_alpha: 0.01,
+            policy_optimizer: AdamConfig::adamw(1e-5, 0.01).clipped(10.0),
+            critic_optimizer: AdamConfig::adamw(3e-4, 0.01).clipped(10.0),
+            alpha_optimizer: AdamConfig::adam(3e-4, 0.0).clipped(10.0),
+        }
+    }
+}
+
+/// One SAC batch: `obs` and `next_obs` `(n, obs_dim)`, `action` `(n, A)`.
+#[derive(Debug, Clone)]
+pub struct SacBatch {
+    /// Observations (with the absorbing flag as the last column).
+    pub obs: Tensor,
+    /// Actions taken.
+    pub action: Tensor,
+    /// Next observations.
+    pub next_obs: Tensor,
+}
+
+impl SacBatch {
+    /// Uploads row-major host arrays of `rows` rows.
+    pub fn from_host(obs: &[f32], action: &[f32], next_obs: &[f32], rows: usize, dtype: DType, device: &Device) -> Result<Self> {
+        let width = |len: usize, what: &str| -> Result<usize> {
+            if rows == 0 || len % rows != 0 {
+                return Err(LearnerError::Batch(format!("{what} has {len} values, not a multiple of {rows} rows")));
+            }
+            Ok(len / rows)
+        };
+        let (o, a, no) = (width(obs.len(), "obs")?, width(action.len(), "action")?, width(next_obs.len(), "next_obs")?);
+        if o != no {
+            return Err(LearnerError::Batch(format!("obs rows have {o} values but next_obs rows {no}")));
+        }
+        let up = |v: &[f32], w: usize| -> Result<Tensor> { Ok(Tensor::from_slice(v, (rows, w), device)?.to_dtype(dtype)?) };
+        Ok(Self { obs: up(obs, o)?, action: up(action, a)?, next_obs: up(next_obs, o)? })
+    }
+
+    /// Number of rows.
+    pub fn rows(&self) -> usize {
+        self.obs.dims()[0]
+    }
+}
+
+/// The SAC learner state besides the networks: temperatures and the three optimizers.
+#[derive(Debug)]
+pub struct SacState {
+    config: SacConfig,
+    log_alpha: Var,
+    policy_opt: Adam,
+    critic_opt: Adam,
+    alpha_opt: Adam,
+}
+
+/// Scalars of one SAC update.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SacMetrics {
+    /// Critic loss (both Q nets).
+    pub critic_loss: f64,
+    /// Policy loss.
+    pub policy_loss: f64,
+    /// Temperature loss.
+    pub alpha_loss: f64,
+    /// Mean α over tasks, after the step.
+    pub alpha_mean: f64,
+    /// Mean log π of the reparameterised samples.
+    pub log_prob_mean: f64,
+    /// Mean online Q1 on the batch.
+    pub q_mean: f64,
+    /// Critic group gradient norm before clipping.
+    pub critic_grad_norm: f64,
+    /// Policy group gradient norm before clipping.
+    pub policy_grad_norm: f64,
+}
+
+impl SacState {
+    /// Temperatures at `initial_alpha` and fresh optimizers for `model`'s groups.
+    pub fn new<M: ActorCritic>(model: &M, config: SacConfig, dtype: DType, device: &Device) -> Result<Self> {
+        if !(config.initial_alpha > 0.0) || !(0.0..=1.0).contains(&config.tau) || !(0.0..=1.0).contains(&config.gamma) {
+            return Err(LearnerError::Config(format!("need α > 0, τ and γ in [0, 1], got {config:?}")));
+        }
+        let t = model.tasks();
+        let log_alpha = Var::from_tensor(&Tensor::full(config.initial_alpha.ln(), t, device)?.to_dtype(dtype)?)?;
+        Ok(Self {
+            policy_opt: Adam::new(model.policy_vars(), config.policy_optimizer)?,
+            critic_opt: Adam::new(model.critic_vars(), config.critic_optimizer)?,
+            alpha_opt: Adam::new(vec![("log_alpha".into(), log_alpha.clone())], config.alpha_optimizer)?,
+            log_alpha,
+            config,
+        })
+    }
+
+    /// The hyperparameters.
+    pub fn config(&self) -> &SacConfig {
+        &self.config
+    }
+
+    /// log α per task `(T,)`.
+    pub fn log_alpha(&self) -> &Var {
+        &self.log_alpha
+    }
+
+    /// The optimizers, named `policy`, `critic`, `alpha`.
+    pub fn optimizers(&self) -> [(&'static str, &Adam); 3] {
+        [("policy", &self.policy_opt), ("critic", &self.critic_opt), ("alpha", &self.alpha_opt)]
+    }
+
+    /// Mutable optimizers, in the order of [`SacState::optimizers`].
+    pub fn optimizers_mut(&mut self) -> [(&'static str, &mut Adam); 3] {
+        [("policy", &mut self.policy_opt), ("critic", &mut self.critic_opt), ("alpha", &mut self.alpha_opt)]
+    }
+
+    /// One full SAC update of `model` on `batch` with rewards `(n, T)`; noise from `noise`
+    /// (next-action samples first, then the policy's reparameterised samples, each `(T, n, A)`).
+    pub fn update<M: ActorCritic>(&mut self, model: &M, batch: &SacBatch, rewards: &Tensor, noise: &mut Noise) -> Result<SacMetrics> {
+        let t = model.tasks();
+        let n = batch.rows();
+        let a_dim = model.action_dim();
+        check_batch(model, batch, Some(rewards))?;
+        let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
+        let cfg = self.config;
+        let alpha = self.log_alpha.as_tensor().exp()?.detach().reshape((t, 1))?;
+
+        let eps_next = noise.normal((t, n, a_dim), dtype, &device)?;
+        let critic = critic_loss(model, batch, rewards, &alpha, &eps_next, cfg.gamma)?;
+        let critic_grads = critic.loss.backward()?;
+        let critic_step = self.critic_opt.step(&critic_grads)?;
+        drop(critic_grads);
+
+        // Built on the stepped critic (the optimizer wrote the weights in place).
+        let eps = noise.normal((t, n, a_dim), dtype, &device)?;
+        let actor = actor_losses(model, &batch.obs, self.log_alpha.as_tensor(), &eps, cfg.target_entropy)?;
+        let grads = (&actor.policy_loss + &actor.alpha_loss)?.backward()?;
+        let policy_step = self.policy_opt.step(&grads)?;
+        self.alpha_opt.step(&grads)?;
+        drop(grads);
+
+        polyak_update(&model.target_pairs(), cfg.tau)?;
+
+        let scalar = |x: &Tensor| -> Result<f64> { Ok(x.to_dtype(DType::F64)?.to_scalar::<f64>()?) };
+        Ok(SacMetrics {
+            critic_loss: scalar(&critic.loss)?,
+            policy_loss: scalar(&actor.policy_loss)?,
+            alpha_loss: scalar(&actor.alpha_loss)?,
+            alpha_mean: scalar(&self.log_alpha.as_tensor().exp()?.mean_all()?)?,
+            log_prob_mean: scalar(&actor.log_prob.mean_all()?)?,
+            q_mean: scalar(&critic.q1.mean_all()?)?,
+            critic_grad_norm: critic_step.grad_norm,
+            policy_grad_norm: policy_step.grad_norm,
+        })
+    }
+}
+
+/// The critic loss and what it was built from.
+#[derive(Debug, Clone)]
+pub struct CriticLoss {
+    /// `Σ_{b,i} [(Q1_i − y_i)² + (Q2_i − y_i)²] / n`, differentiable in the critic group.
+    pub loss: Tensor,
+    /// Online Q1 `(T, n)`.
+    pub q1: Tensor,
+    /// The detached targets `y` `(T, n)`.
+    pub next_q: Tensor,
+}
+
+/// The critic loss for rewards `(n, T)`, temperatures `alpha` `(T, 1)` (detached) and
+/// next-action noise `eps_next` `(T, n, A)`.
+pub fn critic_loss<M: ActorCritic>(model: &M, batch: &SacBatch, rewards: &Tensor, alpha: &Tensor, eps_next: &Tensor, gamma: f64) -> Result<CriticLoss> {
+    let n = batch.rows();
+    let next_features = model.features(&batch.next_obs, Weights::Detached)?;
+    let next_pis = model.policy(&next_features, Weights::Detached)?;
+    let mut next_actions = Vec::with_capacity(next_pis.len());
+    let mut next_log_probs = Vec::with_capacity(next_pis.len());
+    for (i, pi) in next_pis.iter().enumerate() {
+        let s = pi.rsample(&eps_next.get(i)?)?;
+        next_actions.push(s.action);
+        next_log_probs.push(s.log_prob);
+    }
+    let next_log_prob = Tensor::stack(&next_log_probs, 0)?; // (T, n)
+    let target_features = model.features(&batch.next_obs, Weights::Target)?;
+    let (q1_next, q2_next) = model.q_values(&target_features, &next_actions, Weights::Target)?;
+    let min_q_next_target = Tensor::stack(&q1_next, 0)?.minimum(&Tensor::stack(&q2_next, 0)?)?;
+    let soft_next = (min_q_next_target - next_log_prob.broadcast_mul(alpha)?)?;
+    let next_q = (rewards.t()? + (soft_next * gamma)?)?.detach();
+
+    let features = model.features(&batch.obs, Weights::Online)?;
+    let (q1, q2) = model.q_values(&features, std::slice::from_ref(&batch.action), Weights::Online)?;
+    let q1 = Tensor::stack(&q1, 0)?;
+    let q2 = Tensor::stack(&q2, 0)?;
+    let loss = (((&q1 - &next_q)?.sqr()?.sum_all()? + (&q2 - &next_q)?.sqr()?.sum_all()?)? / n as f64)?;
+    Ok(CriticLoss { loss, q1, next_q })
+}
+
+/// The policy and temperature losses.
+#[derive(Debug, Clone)]
+pub struct ActorLosses {
+    /// `Σ_{b,i} (α_i log π_i − min_j Q_j,i) / n`, differentiable in the policy heads only.
+    pub policy_loss: Tensor,
+    /// `Σ_{b,i} −α_i (log π_i + H̄) / n`, differentiable in log α only.
+    pub alpha_loss: Tensor,
+    /// log π of the reparameterised samples `(T, n)`.
+    pub log_prob: Tensor,
+}
+
+/// The policy and temperature losses on observations `(n, obs_dim)` with policy noise `eps`
+/// `(T, n, A)`. The trunk and the critic are read through detached weights.
+pub fn actor_losses<M: ActorCritic>(model: &M, obs: &Tensor, log_alpha: &Tensor, eps: &Tensor, target_entropy: f64) -> Result<ActorLosses> {
+    let n = obs.dims()[0];
+    let t = model.tasks();
+    let features = model.features(obs, Weights::Detached)?;
+    let pis = model.policy(&features, Weights::Online)?;
+    let mut actions = Vec::with_capacity(t);
+    let mut log_probs = Vec::with_capacity(t);
+    for (i, pi) in pis.iter().enumerate() {
+        let s = pi.rsample(&eps.get(i)?)?;
+        actions.push(s.action);
+        log_probs.push(s.log_prob);
+    }
+    let log_prob = Tensor::stack(&log_probs, 0)?; // (T, n)
+    let (q1_pi, q2_pi) = model.q_values(&features, &actions, Weights::Detached)?;
+    let min_q_pi = Tensor::stack(&q1_pi, 0)?.minimum(&Tensor::stack(&q2_pi, 0)?)?;
+    let alpha = log_alpha.exp()?.reshape((t, 1))?;
+    let policy_loss = ((log_prob.broadcast_mul(&alpha.detach())? - min_q_pi)?.sum_all()? / n as f64)?;
+    let alpha_loss = ((alpha.broadcast_mul(&(log_prob.detach() + target_entropy)?)?.sum_all()? * -1.0)? / n as f64)?;
+    Ok(ActorLosses { policy_loss, alpha_loss, log_prob })
+}
+
+/// Checks a SAC batch (and rewards `(n, T)`, when given) against the network's widths.
+pub fn check_batch<M: ActorCritic>(model: &M, batch: &SacBatch, rewards: Option<&Tensor>) -> Result<()> {
+    let n = batch.rows();
+    let expect = |t: &Tensor, shape: [usize; 2], what: &str| -> Result<()> {
+        if t.dims() != shape {
+            return Err(LearnerError::Batch(format!("{what} has shape {:?}, expected {shape:?}", t.dims())));
+        }
+        Ok(())
+    };
+    if n == 0 {
+        return Err(LearnerError::Batch("empty SAC batch".into()));
+    }
+    expect(&batch.obs, [n, model.obs_dim()], "obs")?;
+    expect(&batch.next_obs, [n, model.obs_dim()], "next_obs")?;
+    expect(&batch.action, [n, model.action_dim()], "action")?;
+    match rewards {
+        Some(r) => expect(r, [n, model.tasks()], "rewards"),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,222 @@
+//! `lfgp bench learner`: full learner updates per second at the paper's size (batch 256, 6 tasks,
+//! 256 units, discriminator with gradient penalty), on the CPU at one thread by default, and with
+//! `--vs-torch` the same update in PyTorch (bench/torch_learner.py, embedded in the binary) run
+//! back to back, rounds alternating, reported as the ratio candle / PyTorch.
+
+use anyhow::{Context, Result, bail};
+use candle_core::{DType, Device, Tensor};
+use lfgp_learner::{DiscBatch, Learner, LearnerConfig, LearnerNetworks, NetworkSizes, SacBatch};
+use lfgp_policy::Noise;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// The PyTorch reference of the same update.
+const TORCH_SCRIPT: &str = include_str!("../../../bench/torch_learner.py");
+/// Where `--vs-torch` looks for a python with torch unless `LFGP_TORCH_PYTHON` is set.
+const DEFAULT_TORCH_PYTHON: &str = ".venv-torch/bin/python";
+
+/// Options of `lfgp bench learner`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "With --vs-torch, the python comes from $LFGP_TORCH_PYTHON, or else .venv-torch/bin/python \
+under the current directory; make one with `python3 -m venv .venv-torch && .venv-torch/bin/pip install torch`. \
+Run a release build (`cargo run --release -p lfgp -- bench learner`).")]
+pub struct LearnerBenchArgs {
+    /// Which update: `lfgp` (6 tasks, shared trunk), `dac` (one task, separate networks) or `bc`
+    /// (multitask behavioural cloning, 6 tasks).
+    #[arg(long, value_enum, default_value_t = Method::Lfgp)]
+    method: Method,
+    /// Also time the PyTorch reference of the same update and print vs_torch = candle / torch.
+    #[arg(long)]
+    vs_torch: bool,
+    /// CPU threads for both frameworks (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Timed updates per round (the median is reported).
+    #[arg(long, default_value_t = 20)]
+    updates: usize,
+    /// Untimed updates before each round.
+    #[arg(long, default_value_t = 3)]
+    warmup: usize,
+    /// Rounds; with --vs-torch they alternate candle, torch, candle, torch, ...
+    #[arg(long, default_value_t = 2)]
+    rounds: usize,
+    /// Batch rows of the SAC batch and of every discriminator batch.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+}
+
+/// The update measured.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum Method {
+    /// LfGP: multitask discriminator step + SAC-X step over 6 tasks.
+    Lfgp,
+    /// DAC: single-task discriminator step + SAC step with separate networks.
+    Dac,
+    /// Multitask BC: one MSE step over 6 tasks' expert batches (trunk + policy heads).
+    Bc,
+}
+
+impl Method {
+    fn name(self) -> &'static str {
+        match self {
+            Method::Lfgp => "lfgp",
+            Method::Dac => "dac",
+            Method::Bc => "bc",
+        }
+    }
+}
+
+fn random_batches(sizes: &NetworkSizes, tasks: usize, rows: usize) -> Result<(SacBatch, DiscBatch)> {
+    let dev = Device::Cpu;
+    let mut g = Noise::from_seed(99);
+    let obs = |g: &mut Noise| -> Result<Tensor> {
+        let o = g.normal((rows, sizes.obs_dim - 1), DType::F32, &dev)?;
+        Ok(Tensor::cat(&[o, Tensor::zeros((rows, 1), DType::F32, &dev)?], 1)?)
+    };
+    let act = |g: &mut Noise| -> Result<Tensor> { Ok(g.uniform((rows, sizes.action_dim), DType::F32, &dev)?.affine(2.0, -1.0)?) };
+    let sac = SacBatch { obs: obs(&mut g)?, action: act(&mut g)?, next_obs: obs(&mut g)? };
+    let disc = DiscBatch {
+        policy_obs: obs(&mut g)?,
+        policy_action: act(&mut g)?,
+        expert_obs: (0..tasks).map(|_| obs(&mut g)).collect::<Result<_>>()?,
+        expert_action: (0..tasks).map(|_| act(&mut g)).collect::<Result<_>>()?,
+    };
+    Ok((sac, disc))
+}
+
+/// Median seconds per full update and per discriminator step alone, over `updates` timed
+/// updates each.
+fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize) -> Result<(f64, f64)> {
+    let sizes = NetworkSizes { tasks, ..NetworkSizes::default() };
+    let mut learner = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, &Device::Cpu)?;
+    let (sac, disc) = random_batches(&sizes, tasks, args.batch)?;
+    for _ in 0..args.warmup {
+        learner.update(&sac, &disc)?;
+    }
+    let mut times = Vec::with_capacity(args.updates);
+    for _ in 0..args.updates {
+        let start = Instant::now();
+        let m = learner.update(&sac, &disc)?;
+        times.push(start.elapsed().as_secs_f64());
+        if !m.sac.critic_loss.is_finite() {
+            bail!("the critic loss became {}", m.sac.critic_loss);
+        }
+    }
+    let mut disc_times = Vec::with_capacity(args.updates);
+    for _ in 0..args.updates {
+        let start = Instant::now();
+        learner.update_discriminator(&disc)?;
+        disc_times.push(start.elapsed().as_secs_f64());
+    }
+    Ok((median(&mut times), median(&mut disc_times)))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// Median seconds per multitask BC update (6 tasks, `batch` rows each, sampled from expert
+/// buffers of random transitions).
+fn time_bc(args: &LearnerBenchArgs) -> Result<f64> {
+    use lfgp_learner::bc::{BcConfig, BcLearner};
+    use lfgp_learner::replay::{ExpertBuffer, ExpertBuffers, ReplayBuffer};
+    let sizes = NetworkSizes::default();
+    let mut g = Noise::from_seed(5);
+    let mut buffers = Vec::new();
+    for _ in 0..sizes.tasks {
+        let mut buffer = ReplayBuffer::new(2000)?;
+        for _ in 0..2000 {
+            let obs = g.normal(sizes.obs_dim - 1, DType::F32, &Device::Cpu)?.to_vec1::<f32>()?;
+            let next = g.normal(sizes.obs_dim - 1, DType::F32, &Device::Cpu)?.to_vec1::<f32>()?;
+            let act = g.uniform(sizes.action_dim, DType::F32, &Device::Cpu)?.to_vec1::<f32>()?;
+            buffer.push(&obs, &act, &next)?;
+        }
+        buffers.push(ExpertBuffer::new(buffer));
+    }
+    let experts = ExpertBuffers::new(buffers)?;
+    let cfg = lfgp_policy::ActorCriticConfig::default();
+    let net = lfgp_policy::MultitaskActorCritic::new(cfg, g.rng(), DType::F32, &Device::Cpu)?;
+    let mut learner = BcLearner::new(net, BcConfig { batch_size: args.batch, ..BcConfig::default() })?;
+    for _ in 0..args.warmup {
+        learner.update(&experts, g.rng())?;
+    }
+    let mut times = Vec::with_capacity(args.updates);
+    for _ in 0..args.updates {
+        let start = Instant::now();
+        learner.update(&experts, g.rng())?;
+        times.push(start.elapsed().as_secs_f64());
+    }
+    Ok(median(&mut times))
+}
+
+/// Runs the PyTorch reference once; returns its updates per second.
+fn time_torch(args: &LearnerBenchArgs, script: &std::path::Path) -> Result<f64> {
+    let python = std::env::var("LFGP_TORCH_PYTHON").unwrap_or_else(|_| DEFAULT_TORCH_PYTHON.to_string());
+    let out = std::process::Command::new(&python)
+        .arg(script)
+        .args(["--method", args.method.name()])
+        .args(["--threads", &args.threads.to_string(), "--updates", &args.updates.to_string(), "--warmup", &args.warmup.to_string(), "--batch", &args.batch.to_string()])
+        .env("OMP_NUM_THREADS", args.threads.to_string())
+        .env("MKL_NUM_THREADS", args.threads.to_string())
+        .output()
+        .with_context(|| format!("cannot run {python} (set LFGP_TORCH_PYTHON to a python that has torch; see --help)"))?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        bail!("the PyTorch reference failed ({}) with {python}: {}{}", out.status, String::from_utf8_lossy(&out.stderr).trim(), if out.status.code() == Some(3) { " (set LFGP_TORCH_PYTHON; see --help)" } else { "" });
+    }
+    let last = stdout.lines().last().unwrap_or_default();
+    let value = last
+        .split_whitespace()
+        .find_map(|kv| kv.strip_prefix("updates_per_s="))
+        .with_context(|| format!("unexpected output from the PyTorch reference: {last:?}"))?;
+    Ok(value.parse()?)
+}
+
+/// Entry point of the subcommand.
+pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
+    if args.threads == 0 || args.updates == 0 || args.rounds == 0 || args.batch == 0 {
+        bail!("--threads, --updates, --rounds and --batch must be positive");
+    }
+    // candle sizes its rayon pool (matmul) and its own pool (large elementwise ops) from these on
+    // first use; nothing in this process has touched candle yet.
+    // SAFETY: single-threaded here; no other thread reads the environment concurrently.
+    unsafe {
+        std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
+        std::env::set_var("CANDLE_NUM_THREADS", args.threads.to_string());
+    }
+    let script = std::env::temp_dir().join(format!("lfgp-torch-learner-{}.py", std::process::id()));
+    if args.vs_torch {
+        std::fs::write(&script, TORCH_SCRIPT).with_context(|| format!("writing {}", script.display()))?;
+    }
+    let (mut candle_rates, mut torch_rates) = (Vec::new(), Vec::new());
+    for round in 1..=args.rounds {
+        let (secs, disc_secs) = match args.method {
+            Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6)?,
+            Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1)?,
+            Method::Bc => (time_bc(&args)?, f64::NAN),
+        };
+        let disc = if disc_secs.is_nan() { String::new() } else { format!(" discriminator_ms={:.2}", disc_secs * 1e3) };
+        println!("candle round={round} median_ms={:.2}{disc} updates_per_s={:.3}", secs * 1e3, 1.0 / secs);
+        candle_rates.push(1.0 / secs);
+        if args.vs_torch {
+            let rate = time_torch(&args, &script);
+            if rate.is_err() {
+                std::fs::remove_file(&script).ok();
+            }
+            let rate = rate?;
+            println!("torch round={round} median_ms={:.2} updates_per_s={rate:.3}", 1e3 / rate);
+            torch_rates.push(rate);
+        }
+    }
+    std::fs::remove_file(&script).ok();
+    let candle = median(&mut candle_rates);
+    let mut line = format!("learner updates_per_s={candle:.3} method={} threads={}", args.method.name(), args.threads);
+    if args.vs_torch {
+        let torch = median(&mut torch_rates);
+        line += &format!(" torch_updates_per_s={torch:.3} vs_torch={:.3}", candle / torch);
+    }
+    println!("{line}");
+    Ok(ExitCode::SUCCESS)
+}

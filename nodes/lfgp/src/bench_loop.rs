@@ -1,0 +1,61 @@
+//! `lfgp bench loop`: the whole control loop over DDS on loopback. The simulator node (in this
+//! process, on its own thread and DDS participant) and the policy node (this thread, another
+//! participant) run in lockstep in a namespace of their own; the figure is control steps per
+//! second between the policy's first and last command, episode resets included.
+
+use anyhow::{Context as _, Result, anyhow};
+use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode};
+use std::process::ExitCode;
+
+/// Options of `lfgp bench loop`.
+#[derive(Debug, clap::Args)]
+pub struct LoopArgs {
+    /// Episodes (360 control steps each) to time.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    episodes: u64,
+    /// Policy mode: eval (tanh(mean)) or train (sampled actions).
+    #[arg(long, default_value = "eval", value_parser = ["eval", "train"])]
+    mode: String,
+    /// Hidden units of the policy network.
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u64).range(1..=65_536))]
+    hidden: u64,
+}
+
+fn node_args(ns: &str, params: &[String]) -> Result<RosArgs> {
+    let mut args = vec!["--ros-args".to_string(), "-r".into(), format!("__ns:={ns}"), "--log-level".into(), "warn".into()];
+    for p in params {
+        args.push("-p".into());
+        args.push(p.clone());
+    }
+    Ok(RosArgs::split(args)?.1)
+}
+
+/// Entry point of the subcommand.
+pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
+    let ns = format!("/lfgp_bench_loop_{}", std::process::id());
+    let steps = args.episodes * lfgp_policy::schedulers::EPISODE_STEPS as u64;
+    // One more episode than timed, so the simulator is still waiting when the policy stops.
+    let sim_args = node_args(&ns, &[format!("max_episodes:={}", args.episodes + 1), "visual_rate_hz:=20.0".into()])?;
+    let sim = std::thread::Builder::new().name("sim".into()).spawn(move || lfgp_sim::node::run(sim_args)).context("cannot start the simulator thread")?;
+    let policy_args = node_args(&ns, &[format!("mode:={}", args.mode), format!("hidden:={}", args.hidden), "scheduler:=wrs_hc".into()])?;
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let stats = runtime.block_on(async move {
+        let context = DdsConfig::from_env()?.context()?;
+        let mut node = RosNode::start(&context, NodeSpec::new("policy", lfgp_policy::node::param_specs()), policy_args)?;
+        lfgp_policy::node::serve(&mut node, Some(steps)).await
+    })?;
+    if sim.is_finished() {
+        sim.join().map_err(|_| anyhow!("the simulator thread panicked"))??;
+        return Err(anyhow!("the simulator stopped before the policy finished"));
+    }
+    let (Some(first), Some(last)) = (stats.first_command, stats.last_command) else { return Err(anyhow!("no command was sent")) };
+    let seconds = (last - first).as_secs_f64().max(1e-9);
+    let rate = (stats.commands.saturating_sub(1)) as f64 / seconds;
+    let compute_us = stats.compute.as_secs_f64() * 1e6 / stats.commands.max(1) as f64;
+    eprintln!(
+        "{} steps in {seconds:.3} s over DDS ({} commands re-sent, {} intentions), hidden {}, mode {}; the policy computed for {compute_us:.0} µs per step",
+        stats.commands, stats.resent, stats.intentions, args.hidden, args.mode
+    );
+    println!("loop steps_per_s={rate:.0} steps={} episodes={} mode={} hidden={} policy_us={compute_us:.0}", stats.commands, args.episodes, args.mode, args.hidden);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,502 @@
+//! The `policy_node`: answers every new `observation` with a `command` from the acting
+//! intention's policy head, picks intentions with a scheduler every
+//! [`PERIOD`](crate::schedulers::PERIOD) steps (step 0 of
+//! each episode included) and announces each choice on `intention`; takes new actor weights from
+//! `policy_checkpoint`, swapping them in only at the start of an episode.
+//!
+//! Actor weight files ([`PolicyActor::to_safetensors`]) are safetensors holding the trunk and
+//! the policy heads under the names of the multitask network (`trunk.0.weight`,
+//! `policy.3.1.bias`, ...); the learner's checkpoint names (`net/trunk.0.weight`, ...) are read
+//! too, so a learner's `tensors.safetensors` loads directly. Critic tensors are ignored.
+
+use crate::layers::{Activation, Linear, Mlp, Weights};
+use crate::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decision_step};
+use crate::{ActorCritic, ActorCriticConfig, MultitaskActorCritic, Noise};
+use anyhow::{Context as _, Result, anyhow, bail};
+use candle_core::{DType, Device, Tensor};
+use futures::StreamExt as _;
+use lfgp_msgs::msg::{Command, Intention, Observation, PolicyCheckpoint, StepId};
+use lfgp_msgs::std_msgs::msg::Header;
+use lfgp_runtime::{DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode, qos};
+use lfgp_sim::tasks::Task;
+use rand::{Rng as _, SeedableRng as _};
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::Instant;
+
+/// Width of an observation message's state.
+const STATE_DIM: usize = 59;
+/// Width of an action.
+const ACTION_DIM: usize = 4;
+
+/// The policy node's parameters.
+pub fn param_specs() -> Vec<ParamSpec> {
+    vec![
+        ParamSpec::string("mode", "train", "train: stochastic actions (uniform random during exploration_steps); eval: tanh(mean)").choices(&["train", "eval"]),
+        ParamSpec::string("scheduler", "wrs_hc", "intention scheduler").choices(&SchedulerKind::NAMES),
+        ParamSpec::string("main_task", "stack", "main task; its task list gives the intentions")
+            .choices(&["stack", "unstack_stack", "bring", "insert", "lift", "reach", "move_object"]),
+        ParamSpec::int("exploration_steps", 0, "train mode: uniform random actions in [-1, 1]^4 for this many steps of this node").range(0.0, 9.0e15),
+        ParamSpec::int("hidden", 256, "hidden units of the trunk and of every head (random initial weights only)").range(1.0, 65536.0),
+        ParamSpec::int("seed", 0, "seed of the initial weights, the action noise and the scheduler").range(0.0, 9.0e15),
+        ParamSpec::string("checkpoint_file", "", "actor weights (safetensors) to start from instead of random ones"),
+        ParamSpec::string("source", "policy", "Command.source: policy, or scheduler:<name> for scheduler-labelled data").choices(&["policy", "scheduler"]),
+    ]
+}
+
+/// The acting half of the multitask network: shared trunk and one policy head per task.
+#[derive(Debug, Clone)]
+pub struct PolicyActor {
+    trunk: Mlp,
+    heads: Vec<Mlp>,
+    obs_dim: usize,
+    /// Host copies of the same weights: for one observation at a time, plain loops avoid
+    /// candle's per-op overhead (about half the policy's time per step in `lfgp bench loop`).
+    host_trunk: Vec<HostLayer>,
+    host_heads: Vec<Vec<HostLayer>>,
+}
+
+/// One layer's weights as host vectors, PyTorch layout (`weight` row-major `(out, in)`).
+#[derive(Debug, Clone)]
+struct HostLayer {
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    inputs: usize,
+}
+
+impl HostLayer {
+    fn new(layer: &Linear) -> Result<HostLayer> {
+        Ok(HostLayer {
+            weight: layer.weight(Weights::Detached).flatten_all()?.to_vec1::<f32>()?,
+            bias: layer.bias(Weights::Detached).to_vec1::<f32>()?,
+            inputs: layer.in_dim(),
+        })
+    }
+
+    fn layers(mlp: &Mlp) -> Result<Vec<HostLayer>> {
+        mlp.layers().iter().map(HostLayer::new).collect()
+    }
+
+    fn forward(&self, x: &[f32], relu: bool) -> Vec<f32> {
+        self.weight
+            .chunks_exact(self.inputs)
+            .zip(&self.bias)
+            .map(|(row, b)| {
+                let v = b + row.iter().zip(x).map(|(w, x)| w * x).sum::<f32>();
+                if relu { v.max(0.0) } else { v }
+            })
+            .collect()
+    }
+}
+
+fn softplus_host(x: f32) -> f32 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+impl PolicyActor {
+    /// Fresh weights for `tasks` tasks and `hidden` units, the initial weights the learner's
+    /// network of the same seed has.
+    pub fn random(tasks: usize, hidden: usize, seed: u64) -> Result<PolicyActor> {
+        let config = ActorCriticConfig { hidden, tasks, ..ActorCriticConfig::default() };
+        let net = MultitaskActorCritic::new(config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed), DType::F32, &Device::Cpu)?;
+        let tensors: HashMap<String, Tensor> =
+            net.critic_vars().into_iter().chain(net.policy_vars()).map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        Self::from_tensors(&tensors, tasks)
+    }
+
+    /// The actor in `tensors` (names as in the module docs), which must have `tasks` heads.
+    pub fn from_tensors(tensors: &HashMap<String, Tensor>, tasks: usize) -> Result<PolicyActor> {
+        let get = |name: &str| -> Result<Tensor> {
+            let t = tensors.get(name).or_else(|| tensors.get(&format!("net/{name}"))).ok_or_else(|| anyhow!("tensor {name} is missing"))?;
+            Ok(t.to_device(&Device::Cpu)?.to_dtype(DType::F32)?)
+        };
+        let mlp = |prefix: &str| -> Result<Mlp> {
+            let layers = (0..2).map(|i| Ok(Linear::from_tensors(&get(&format!("{prefix}.{i}.weight"))?, &get(&format!("{prefix}.{i}.bias"))?)?)).collect::<Result<Vec<_>>>()?;
+            Ok(Mlp::from_layers(layers, Activation::Relu))
+        };
+        let trunk = mlp("trunk")?;
+        let obs_dim = trunk.layers()[0].in_dim();
+        if obs_dim != STATE_DIM && obs_dim != STATE_DIM + 1 {
+            bail!("the trunk reads {obs_dim} inputs; expected {} (observation plus absorbing flag) or {STATE_DIM}", STATE_DIM + 1);
+        }
+        let hidden = trunk.layers()[1].out_dim();
+        let heads = (0..tasks).map(|i| mlp(&format!("policy.{i}"))).collect::<Result<Vec<_>>>()?;
+        if tensors.keys().any(|k| k.trim_start_matches("net/").starts_with(&format!("policy.{tasks}."))) {
+            bail!("the weights have more than {tasks} policy heads");
+        }
+        for (i, head) in heads.iter().enumerate() {
+            let (a, b) = (&head.layers()[0], &head.layers()[1]);
+            if a.in_dim() != hidden || b.in_dim() != a.out_dim() || b.out_dim() != 2 * ACTION_DIM || trunk.layers()[1].in_dim() != trunk.layers()[0].out_dim() {
+                bail!("policy head {i} does not fit the trunk ({hidden} features) and a {ACTION_DIM}-D action");
+            }
+        }
+        let host_trunk = HostLayer::layers(&trunk)?;
+        let host_heads = heads.iter().map(HostLayer::layers).collect::<Result<Vec<_>>>()?;
+        Ok(PolicyActor { trunk, heads, obs_dim, host_trunk, host_heads })
+    }
+
+    /// Parses safetensors bytes (a `PolicyCheckpoint`'s data or a weight file's contents).
+    pub fn from_safetensors(bytes: &[u8], tasks: usize) -> Result<PolicyActor> {
+        let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).context("not a safetensors buffer")?;
+        Self::from_tensors(&tensors, tasks)
+    }
+
+    /// Reads a weight file.
+    pub fn load(path: &Path, tasks: usize) -> Result<PolicyActor> {
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Self::from_safetensors(&bytes, tasks).with_context(|| format!("{} holds no usable actor", path.display()))
+    }
+
+    /// The actor as safetensors bytes.
+    pub fn to_safetensors(&self) -> Result<Vec<u8>> {
+        let mut tensors: Vec<(String, Tensor)> = self.trunk.vars("trunk").into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        for (i, head) in self.heads.iter().enumerate() {
+            tensors.extend(head.vars(&format!("policy.{i}")).into_iter().map(|(n, v)| (n, v.as_tensor().clone())));
+        }
+        tensors.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(safetensors::serialize(tensors, None)?)
+    }
+
+    /// Writes the actor to a weight file.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        std::fs::write(path, self.to_safetensors()?).with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// Number of policy heads.
+    pub fn tasks(&self) -> usize {
+        self.heads.len()
+    }
+
+    fn input(&self, state: &[f32; STATE_DIM]) -> Vec<f32> {
+        let mut input = state.to_vec();
+        input.resize(self.obs_dim, 0.0); // the absorbing flag: a live state is never absorbing
+        input
+    }
+
+    /// The candle forward pass (the learner's code path), kept to check the host one against.
+    #[cfg(test)]
+    fn distribution(&self, state: &[f32; STATE_DIM], task: usize) -> Result<crate::SquashedGaussian> {
+        let head = self.heads.get(task).ok_or_else(|| anyhow!("task {task} out of range: {} heads", self.heads.len()))?;
+        let obs = Tensor::from_vec(self.input(state), (1, self.obs_dim), &Device::Cpu)?;
+        let features = self.trunk.forward(&obs, Weights::Detached)?.relu()?;
+        Ok(crate::SquashedGaussian::from_head_output(&head.forward(&features, Weights::Detached)?)?)
+    }
+
+    /// Mean and std of task `task`'s pre-squash Gaussian, on the host.
+    fn host_distribution(&self, state: &[f32; STATE_DIM], task: usize) -> Result<([f32; ACTION_DIM], [f32; ACTION_DIM])> {
+        let head = self.host_heads.get(task).ok_or_else(|| anyhow!("task {task} out of range: {} heads", self.heads.len()))?;
+        let mut h = self.input(state);
+        for layer in &self.host_trunk {
+            h = layer.forward(&h, true); // the trunk's last ReLU belongs to the trunk
+        }
+        let h = head[0].forward(&h, true);
+        let out = head[1].forward(&h, false);
+        let mean = std::array::from_fn(|i| out[i]);
+        let std = std::array::from_fn(|i| softplus_host(out[ACTION_DIM + i]) + crate::MIN_STD as f32);
+        Ok((mean, std))
+    }
+
+    /// The evaluation action `tanh(mean)` of `task`.
+    pub fn mean_action(&self, state: &[f32; STATE_DIM], task: usize) -> Result<[f32; ACTION_DIM]> {
+        Ok(self.host_distribution(state, task)?.0.map(f32::tanh))
+    }
+
+    /// A stochastic action `tanh(mean + std·ε)` of `task`, ε standard normal from `noise`.
+    pub fn sample_action(&self, state: &[f32; STATE_DIM], task: usize, noise: &mut Noise) -> Result<[f32; ACTION_DIM]> {
+        let (mean, std) = self.host_distribution(state, task)?;
+        let eps = noise.normal(ACTION_DIM, DType::F32, &Device::Cpu)?.to_vec1::<f32>()?;
+        Ok(std::array::from_fn(|i| (mean[i] + std[i] * eps[i]).tanh()))
+    }
+}
+
+#[cfg(test)]
+fn to_action(t: &Tensor) -> Result<[f32; ACTION_DIM]> {
+    let v = t.flatten_all()?.to_vec1::<f32>()?;
+    v.try_into().map_err(|v: Vec<f32>| anyhow!("the head gave {} action values", v.len()))
+}
+
+/// Counts of what the node did (logged at shutdown, returned to callers).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct PolicyStats {
+    /// Commands sent for new observations.
+    pub commands: u64,
+    /// Commands re-sent for a re-published observation.
+    pub resent: u64,
+    /// Scheduler decisions announced.
+    pub intentions: u64,
+    /// Checkpoints swapped in.
+    pub checkpoints_applied: u64,
+    /// Checkpoints refused.
+    pub checkpoints_rejected: u64,
+    /// When the first command went out.
+    pub first_command: Option<Instant>,
+    /// When the latest command went out.
+    pub last_command: Option<Instant>,
+    /// Time spent choosing intentions and computing actions (the rest is waiting and DDS).
+    pub compute: std::time::Duration,
+}
+
+/// The node's state between messages.
+struct PolicyNode {
+    actor: PolicyActor,
+    pending: Option<(u64, PolicyActor)>,
+    scheduler: AnyScheduler,
+    tasks: Vec<Task>,
+    rng: rand_chacha::ChaCha8Rng,
+    noise: Noise,
+    eval: bool,
+    exploration_steps: u64,
+    source: String,
+    current: Option<(String, u64)>,
+    active: usize,
+    last: Option<Command>,
+    stats: PolicyStats,
+}
+
+/// Runs the node until shutdown (SIGINT/SIGTERM).
+pub fn run(ros_args: RosArgs) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(async move {
+        let context = DdsConfig::from_env()?.context()?;
+        let mut node = RosNode::start(&context, NodeSpec::new("policy", param_specs()), ros_args)?;
+        serve(&mut node, None).await.map(|_| ())
+    })
+}
+
+/// Serves `node` (started with [`param_specs`]) until shutdown, or until `max_commands` new
+/// observations have been answered.
+pub async fn serve(node: &mut RosNode, max_commands: Option<u64>) -> Result<PolicyStats> {
+    let p = node.params().clone();
+    let main = Task::from_name(&p.string("main_task")).ok_or_else(|| anyhow!("unknown main task {}", p.string("main_task")))?;
+    let kind: SchedulerKind = p.string("scheduler").parse()?;
+    let scheduler = AnyScheduler::new(kind, main)?;
+    let tasks = scheduler.tasks().to_vec();
+    let seed = p.int("seed") as u64;
+    let actor = match p.string("checkpoint_file") {
+        path if path.is_empty() => PolicyActor::random(tasks.len(), p.int("hidden") as usize, seed)?,
+        path => PolicyActor::load(Path::new(&path), tasks.len())?,
+    };
+    let source = if p.string("source") == "scheduler" { format!("scheduler:{}", kind.name()) } else { "policy".to_string() };
+    let mut state = PolicyNode {
+        actor,
+        pending: None,
+        scheduler,
+        tasks,
+        rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_5c4e_d01e),
+        noise: Noise::from_seed(seed.wrapping_add(1)),
+        eval: p.string("mode") == "eval",
+        exploration_steps: p.int("exploration_steps") as u64,
+        source,
+        current: None,
+        active: 0,
+        last: None,
+        stats: PolicyStats::default(),
+    };
+    let observations = node.subscription::<Observation>("observation", qos::control_stream())?;
+    let checkpoints = node.subscription::<PolicyCheckpoint>("policy_checkpoint", qos::policy_checkpoint())?;
+    let commands = node.publisher::<Command>("command", qos::control_stream())?;
+    let intentions = node.publisher::<Intention>("intention", qos::intention())?;
+    log::info!(
+        "{} acting for {} ({} mode, scheduler {}, tasks {}); observation on {}",
+        node.identity().fully_qualified_name(),
+        main.name(),
+        if state.eval { "eval" } else { "train" },
+        kind.name(),
+        state.tasks.iter().map(|t| t.name()).collect::<Vec<_>>().join(", "),
+        node.resolve("observation")?
+    );
+    let mut obs_stream = Box::pin(observations.async_stream());
+    let mut ckpt_stream = Box::pin(checkpoints.async_stream());
+    let shutdown = lfgp_runtime::shutdown_signal();
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            item = ckpt_stream.next() => {
+                let Some(item) = item else { break };
+                match item {
+                    Ok((msg, _)) => state.receive_checkpoint(&msg),
+                    Err(e) => { state.stats.checkpoints_rejected += 1; log::warn!("rejected a policy checkpoint that does not decode: {e:?}; keeping the current weights"); }
+                }
+            }
+            item = obs_stream.next() => {
+                let Some(item) = item else { break };
+                let obs = match item {
+                    Ok((obs, _)) => obs,
+                    Err(e) => { log::warn!("dropped an observation that does not decode: {e:?}"); continue; }
+                };
+                let started = Instant::now();
+                let answer = state.answer(&obs, node)?;
+                state.stats.compute += started.elapsed();
+                let Some((intention, cmd)) = answer else { continue };
+                if let Some(intention) = intention {
+                    intentions.async_publish(intention).await.map_err(|e| anyhow!("cannot publish an intention: {e:?}"))?;
+                }
+                commands.async_publish(cmd).await.map_err(|e| anyhow!("cannot publish a command: {e:?}"))?;
+                if max_commands.is_some_and(|n| state.stats.commands >= n) { break; }
+            }
+        }
+    }
+    log::info!("policy stopping: {:?}", state.stats);
+    Ok(state.stats)
+}
+
+impl PolicyNode {
+    fn receive_checkpoint(&mut self, msg: &PolicyCheckpoint) {
+        let expected: Vec<&str> = self.tasks.iter().map(|t| t.name()).collect();
+        let checked = if msg.format != "safetensors" {
+            Err(anyhow!("format {:?} is not \"safetensors\"", msg.format))
+        } else if !msg.tasks.is_empty() && msg.tasks.iter().map(String::as_str).ne(expected.iter().copied()) {
+            Err(anyhow!("its tasks {:?} are not this node's {:?}", msg.tasks, expected))
+        } else {
+            PolicyActor::from_safetensors(&msg.data, self.tasks.len())
+        };
+        match checked {
+            Ok(actor) => {
+                let at = self.current.as_ref().map(|(_, e)| format!("during episode {e}")).unwrap_or_else(|| "before the first episode".into());
+                log::info!("received policy checkpoint version {} ({} env steps) {at}; it takes over at the next episode start", msg.version, msg.env_steps);
+                self.pending = Some((msg.version, actor));
+            }
+            Err(e) => {
+                self.stats.checkpoints_rejected += 1;
+                log::warn!("rejected policy checkpoint version {}: {e:#}; keeping the current weights", msg.version);
+            }
+        }
+    }
+
+    /// The intention to announce (at a decision) and the command for `obs`, or `None` for an
+    /// observation that needs no answer.
+    fn answer(&mut self, obs: &Observation, node: &RosNode) -> Result<Option<(Option<Intention>, Command)>> {
+        if let Some(last) = &self.last {
+            if last.id == obs.id {
+                // A re-publication: our command may not have reached the simulator yet.
+                self.stats.resent += 1;
+                return Ok(Some((None, last.clone())));
+            }
+        }
+        if obs.truncated {
+            return Ok(None); // the episode's last observation: nothing steps from it
+        }
+        let key = (obs.id.env.clone(), obs.id.episode);
+        let new_episode = self.current.as_ref() != Some(&key);
+        if new_episode {
+            if self.current.is_some() && self.scheduler.kind() != SchedulerKind::Learned {
+                // The learned scheduler's Q-table is updated by the learner, which knows the rewards.
+                if let Err(e) = self.scheduler.end_episode(&[]) {
+                    log::warn!("scheduler episode end: {e}");
+                }
+            }
+            self.scheduler.begin_episode();
+            self.current = Some(key);
+            if let Some((version, actor)) = self.pending.take() {
+                self.actor = actor;
+                self.stats.checkpoints_applied += 1;
+                log::info!("applied policy checkpoint version {version} at episode {} step {}", obs.id.episode, obs.id.step);
+            }
+        }
+        let mut intention = None;
+        if new_episode || is_decision_step(obs.id.step as usize) {
+            match self.scheduler.choose(&mut self.rng) {
+                Ok(decision) => {
+                    self.active = decision.index;
+                    self.stats.intentions += 1;
+                    intention = Some(self.intention_msg(&obs.id, &decision.probabilities, node));
+                }
+                Err(e) => log::warn!("no scheduler decision at {:?} ({e}); {} keeps acting", obs.id, self.tasks[self.active].name()),
+            }
+        }
+        let explore = !self.eval && self.stats.commands < self.exploration_steps;
+        let action = if explore {
+            std::array::from_fn(|_| self.noise.rng().random_range(-1.0f32..=1.0))
+        } else if self.eval {
+            self.actor.mean_action(&obs.state, self.active)?
+        } else {
+            self.actor.sample_action(&obs.state, self.active, &mut self.noise)?
+        };
+        let now = Instant::now();
+        self.stats.commands += 1;
+        self.stats.first_command.get_or_insert(now);
+        self.stats.last_command = Some(now);
+        let cmd = Command {
+            header: Header { stamp: node.clock().now(), frame_id: obs.header.frame_id.clone() },
+            id: obs.id.clone(),
+            action,
+            task: self.tasks[self.active].name().to_string(),
+            source: self.source.clone(),
+        };
+        self.last = Some(cmd.clone());
+        Ok(Some((intention, cmd)))
+    }
+
+    fn intention_msg(&self, id: &StepId, probabilities: &[f64], node: &RosNode) -> Intention {
+        Intention {
+            header: Header { stamp: node.clock().now(), frame_id: String::new() },
+            id: id.clone(),
+            task: self.tasks[self.active].name().to_string(),
+            tasks: self.tasks.iter().map(|t| t.name().to_string()).collect(),
+            index: self.active as u8,
+            scheduler: self.scheduler.kind().name().to_string(),
+            probabilities: probabilities.iter().map(|&p| p as f32).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn actor_round_trips_through_safetensors() {
+        let actor = PolicyActor::random(6, 16, 3).unwrap();
+        let bytes = actor.to_safetensors().unwrap();
+        let back = PolicyActor::from_safetensors(&bytes, 6).unwrap();
+        let state = [0.1f32; STATE_DIM];
+        for task in 0..6 {
+            assert_eq!(actor.mean_action(&state, task).unwrap(), back.mean_action(&state, task).unwrap());
+        }
+        let other = PolicyActor::random(6, 16, 4).unwrap();
+        assert_ne!(actor.mean_action(&state, 2).unwrap(), other.mean_action(&state, 2).unwrap());
+    }
+
+    #[test]
+    fn bad_weights_are_refused() {
+        let bytes = PolicyActor::random(6, 8, 0).unwrap().to_safetensors().unwrap();
+        assert!(PolicyActor::from_safetensors(&bytes, 7).unwrap_err().to_string().contains("policy.6"));
+        assert!(PolicyActor::from_safetensors(&bytes, 5).unwrap_err().to_string().contains("more than 5"));
+        assert!(PolicyActor::from_safetensors(b"not safetensors", 6).is_err());
+    }
+
+    #[test]
+    fn host_forward_matches_candle() {
+        let actor = PolicyActor::random(6, 64, 2).unwrap();
+        let state: [f32; STATE_DIM] = std::array::from_fn(|i| (i as f32 * 0.37).sin());
+        for task in 0..6 {
+            let d = actor.distribution(&state, task).unwrap();
+            let candle_mean = to_action(&d.deterministic().unwrap()).unwrap();
+            let host_mean = actor.mean_action(&state, task).unwrap();
+            assert!(candle_mean.iter().zip(host_mean).all(|(a, b)| (a - b).abs() < 1e-5), "{candle_mean:?} vs {host_mean:?}");
+            let eps = Tensor::new(&[[0.3f32, -1.1, 0.8, 0.05]], &Device::Cpu).unwrap();
+            let candle_sample = to_action(&d.rsample(&eps).unwrap().action).unwrap();
+            let mut noise = Noise::from_seed(11);
+            let drawn = noise.normal(ACTION_DIM, DType::F32, &Device::Cpu).unwrap().to_vec1::<f32>().unwrap();
+            let (mean, std) = actor.host_distribution(&state, task).unwrap();
+            let host_sample: [f32; ACTION_DIM] = std::array::from_fn(|i| (mean[i] + std[i] * [0.3f32, -1.1, 0.8, 0.05][i]).tanh());
+            assert!(candle_sample.iter().zip(host_sample).all(|(a, b)| (a - b).abs() < 1e-5), "{candle_sample:?} vs {host_sample:?}");
+            let mut again = Noise::from_seed(11);
+            let sampled = actor.sample_action(&state, task, &mut again).unwrap();
+            let expected: [f32; ACTION_DIM] = std::array::from_fn(|i| (mean[i] + std[i] * drawn[i]).tanh());
+            assert_eq!(sampled, expected);
+        }
+    }
+
+    #[test]
+    fn actions_are_in_range() {
+        let actor = PolicyActor::random(6, 32, 1).unwrap();
+        let mut noise = Noise::from_seed(0);
+        let state = [0.5f32; STATE_DIM];
+        for task in 0..6 {
+            let a = actor.sample_action(&state, task, &mut noise).unwrap();
+            assert!(a.iter().all(|x| x.abs() <= 1.0 && x.is_finite()), "{a:?}");
+        }
+    }
+}
