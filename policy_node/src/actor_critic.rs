@@ -136,9 +136,19 @@ pub(crate) fn twin_q(q1: &[Mlp], q2: &[Mlp], features: &Tensor, actions: &[Tenso
     if actions.len() != tasks && actions.len() != 1 {
         candle_core::bail!("q_values needs one action tensor per task ({tasks}) or one shared, got {}", actions.len());
     }
-    let shared = if actions.len() == 1 { Some(Tensor::cat(&[features, &actions[0]], 1)?) } else { None };
     let mut out1 = Vec::with_capacity(tasks);
     let mut out2 = Vec::with_capacity(tasks);
+    // Untracked features into a critic read without weight gradients (the policy loss, the
+    // targets): no concatenation, and only the actions' gradient is formed.
+    if !features.track_op() && view != Weights::Online {
+        for i in 0..tasks {
+            let a = if actions.len() == 1 { &actions[0] } else { &actions[i] };
+            out1.push(q1[i].forward_concat(features, a, view)?.squeeze(1)?);
+            out2.push(q2[i].forward_concat(features, a, view)?.squeeze(1)?);
+        }
+        return Ok((out1, out2));
+    }
+    let shared = if actions.len() == 1 { Some(Tensor::cat(&[features, &actions[0]], 1)?) } else { None };
     for i in 0..tasks {
         let x = match &shared {
             Some(x) => x.clone(),
@@ -164,7 +174,7 @@ impl ActorCritic for MultitaskActorCritic {
     }
 
     fn features(&self, obs: &Tensor, view: Weights) -> Result<Tensor> {
-        self.trunk.forward(obs, view)?.relu()
+        self.trunk.forward_activated(obs, view)
     }
 
     fn policy(&self, features: &Tensor, view: Weights) -> Result<Vec<SquashedGaussian>> {

@@ -23,6 +23,6 @@ pub mod schedulers;
 pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
 pub use dac_nets::{DacNets, DacNetsConfig};
 pub use device::select_device;
-pub use layers::{Activation, Linear, Mlp, Weights, add_row, mul_row, tanh};
+pub use layers::{Activation, HostFloat, HostMat, Linear, Mlp, Weights, add_row, host_matmul, mul_row, tanh, tanh_f32_in_place};
 pub use noise::{Noise, NoiseState};
 pub use squashed_gaussian::{MIN_STD, SquashedGaussian, SquashedSample, softplus};

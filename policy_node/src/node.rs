@@ -8,6 +8,10 @@
 //! the policy heads under the names of the multitask network (`trunk.0.weight`,
 //! `policy.3.1.bias`, ...); the learner's checkpoint names (`net/trunk.0.weight`, ...) are read
 //! too, so a learner's `tensors.safetensors` loads directly. Critic tensors are ignored.
+//! The single-task DAC policy network (one MLP `policy.0`, `policy.1`, `policy.2`, no trunk)
+//! loads as a one-head actor: its last layer is the head, the layers before it the trunk. The
+//! node serves such an actor (weight file or checkpoint) only with the `fixed` scheduler, the one
+//! that always acts for the main task, which is the only task it knows.
 
 use crate::layers::{Activation, Linear, Mlp, Weights};
 use crate::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decision_step};
@@ -44,9 +48,21 @@ pub fn param_specs() -> Vec<ParamSpec> {
     ]
 }
 
-/// The acting half of the multitask network: shared trunk and one policy head per task.
+/// How an actor's tensors are named, as found in the weights it was read from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActorLayout {
+    /// The multitask network: trunk `trunk.<layer>`, heads `policy.<task>.<layer>`.
+    SharedTrunk,
+    /// The single-task DAC policy network: one MLP `policy.<layer>`, read as a trunk of every
+    /// layer but the last and a one-layer head.
+    SingleMlp,
+}
+
+/// The acting half of an actor-critic: trunk (ReLU after every layer) and one policy head per
+/// task (ReLU between its layers, none after the last, which gives mean and pre-softplus std).
 #[derive(Debug, Clone)]
 pub struct PolicyActor {
+    layout: ActorLayout,
     trunk: Mlp,
     heads: Vec<Mlp>,
     obs_dim: usize,
@@ -104,35 +120,83 @@ impl PolicyActor {
         Self::from_tensors(&tensors, tasks)
     }
 
-    /// The actor in `tensors` (names as in the module docs), which must have `tasks` heads.
+    /// The actor in `tensors` (names as in the module docs), which must have `tasks` heads
+    /// (1 for the single-task DAC network). The layout is told by the names: a `trunk.0.weight`
+    /// means the multitask network, otherwise `policy.0.weight` means the DAC one.
     pub fn from_tensors(tensors: &HashMap<String, Tensor>, tasks: usize) -> Result<PolicyActor> {
+        let find = |name: &str| tensors.get(name).or_else(|| tensors.get(&format!("net/{name}")));
         let get = |name: &str| -> Result<Tensor> {
-            let t = tensors.get(name).or_else(|| tensors.get(&format!("net/{name}"))).ok_or_else(|| anyhow!("tensor {name} is missing"))?;
+            let t = find(name).ok_or_else(|| anyhow!("tensor {name} is missing"))?;
             Ok(t.to_device(&Device::Cpu)?.to_dtype(DType::F32)?)
         };
-        let mlp = |prefix: &str| -> Result<Mlp> {
-            let layers = (0..2).map(|i| Ok(Linear::from_tensors(&get(&format!("{prefix}.{i}.weight"))?, &get(&format!("{prefix}.{i}.bias"))?)?)).collect::<Result<Vec<_>>>()?;
-            Ok(Mlp::from_layers(layers, Activation::Relu))
+        // Layers `<prefix>.0`, `<prefix>.1`, ... up to the first missing weight.
+        let layers = |prefix: &str| -> Result<Vec<Linear>> {
+            let mut layers = Vec::new();
+            while find(&format!("{prefix}.{}.weight", layers.len())).is_some() {
+                let i = layers.len();
+                layers.push(Linear::from_tensors(&get(&format!("{prefix}.{i}.weight"))?, &get(&format!("{prefix}.{i}.bias"))?)?);
+            }
+            if layers.is_empty() {
+                bail!("tensor {prefix}.0.weight is missing");
+            }
+            Ok(layers)
         };
-        let trunk = mlp("trunk")?;
-        let obs_dim = trunk.layers()[0].in_dim();
+        let (layout, trunk, heads) = if find("trunk.0.weight").is_some() {
+            let heads = (0..tasks).map(|i| layers(&format!("policy.{i}"))).collect::<Result<Vec<_>>>()?;
+            if tensors.keys().any(|k| k.trim_start_matches("net/").starts_with(&format!("policy.{tasks}."))) {
+                bail!("the weights have more than {tasks} policy heads");
+            }
+            (ActorLayout::SharedTrunk, layers("trunk")?, heads)
+        } else if find("policy.0.weight").is_some() {
+            if tasks != 1 {
+                bail!("the weights are a single-task policy network (policy.0, policy.1, ...; no trunk), not an actor with {tasks} heads");
+            }
+            let mut trunk = layers("policy")?;
+            if trunk.len() < 2 {
+                bail!("the single-task policy network has {} layer; at least 2 are needed", trunk.len());
+            }
+            let head = trunk.pop().into_iter().collect();
+            (ActorLayout::SingleMlp, trunk, vec![head])
+        } else {
+            bail!("no actor in the weights: neither trunk.0.weight (multitask network) nor policy.0.weight (single-task policy network)");
+        };
+        let obs_dim = trunk[0].in_dim();
         if obs_dim != STATE_DIM && obs_dim != STATE_DIM + 1 {
             bail!("the trunk reads {obs_dim} inputs; expected {} (observation plus absorbing flag) or {STATE_DIM}", STATE_DIM + 1);
         }
-        let hidden = trunk.layers()[1].out_dim();
-        let heads = (0..tasks).map(|i| mlp(&format!("policy.{i}"))).collect::<Result<Vec<_>>>()?;
-        if tensors.keys().any(|k| k.trim_start_matches("net/").starts_with(&format!("policy.{tasks}."))) {
-            bail!("the weights have more than {tasks} policy heads");
+        let chained = |layers: &[Linear]| layers.windows(2).all(|w| w[1].in_dim() == w[0].out_dim());
+        if !chained(&trunk) {
+            bail!("the trunk's layers do not fit together");
         }
+        let hidden = trunk[trunk.len() - 1].out_dim();
         for (i, head) in heads.iter().enumerate() {
-            let (a, b) = (&head.layers()[0], &head.layers()[1]);
-            if a.in_dim() != hidden || b.in_dim() != a.out_dim() || b.out_dim() != 2 * ACTION_DIM || trunk.layers()[1].in_dim() != trunk.layers()[0].out_dim() {
+            if head[0].in_dim() != hidden || !chained(head) || head[head.len() - 1].out_dim() != 2 * ACTION_DIM {
                 bail!("policy head {i} does not fit the trunk ({hidden} features) and a {ACTION_DIM}-D action");
             }
         }
+        let trunk = Mlp::from_layers(trunk, Activation::Relu);
+        let heads: Vec<Mlp> = heads.into_iter().map(|h| Mlp::from_layers(h, Activation::Relu)).collect();
         let host_trunk = HostLayer::layers(&trunk)?;
         let host_heads = heads.iter().map(HostLayer::layers).collect::<Result<Vec<_>>>()?;
-        Ok(PolicyActor { trunk, heads, obs_dim, host_trunk, host_heads })
+        Ok(PolicyActor { layout, trunk, heads, obs_dim, host_trunk, host_heads })
+    }
+
+    /// Whether `tensors` hold the single-task policy network (no trunk, `policy.0.weight`).
+    fn single_mlp(tensors: &HashMap<String, Tensor>) -> bool {
+        let has = |name: &str| tensors.contains_key(name) || tensors.contains_key(&format!("net/{name}"));
+        !has("trunk.0.weight") && has("policy.0.weight")
+    }
+
+    /// Parses the actor a node with a task list of `tasks` tasks can serve: a multitask actor with
+    /// `tasks` heads, or a single-task policy network (one head).
+    pub fn from_safetensors_for_list(bytes: &[u8], tasks: usize) -> Result<PolicyActor> {
+        let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).context("not a safetensors buffer")?;
+        Self::from_tensors(&tensors, if Self::single_mlp(&tensors) { 1 } else { tasks })
+    }
+
+    /// The head that acts for intention `task_index`: that one, or a single-task actor's only head.
+    pub fn head_for(&self, task_index: usize) -> usize {
+        if self.heads.len() == 1 { 0 } else { task_index }
     }
 
     /// Parses safetensors bytes (a `PolicyCheckpoint`'s data or a weight file's contents).
@@ -147,12 +211,21 @@ impl PolicyActor {
         Self::from_safetensors(&bytes, tasks).with_context(|| format!("{} holds no usable actor", path.display()))
     }
 
-    /// The actor as safetensors bytes.
+    /// The actor as safetensors bytes, named in its own [`ActorLayout`].
     pub fn to_safetensors(&self) -> Result<Vec<u8>> {
-        let mut tensors: Vec<(String, Tensor)> = self.trunk.vars("trunk").into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
-        for (i, head) in self.heads.iter().enumerate() {
-            tensors.extend(head.vars(&format!("policy.{i}")).into_iter().map(|(n, v)| (n, v.as_tensor().clone())));
-        }
+        let mut tensors: Vec<(String, Tensor)> = match self.layout {
+            ActorLayout::SharedTrunk => {
+                let mut vars = self.trunk.vars("trunk");
+                for (i, head) in self.heads.iter().enumerate() {
+                    vars.extend(head.vars(&format!("policy.{i}")));
+                }
+                vars.into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect()
+            }
+            ActorLayout::SingleMlp => {
+                let layers = self.trunk.layers().iter().chain(self.heads[0].layers());
+                layers.enumerate().flat_map(|(i, l)| l.vars(&format!("policy.{i}"))).map(|(n, v)| (n, v.as_tensor().clone())).collect()
+            }
+        };
         tensors.sort_by(|a, b| a.0.cmp(&b.0));
         Ok(safetensors::serialize(tensors, None)?)
     }
@@ -165,6 +238,11 @@ impl PolicyActor {
     /// Number of policy heads.
     pub fn tasks(&self) -> usize {
         self.heads.len()
+    }
+
+    /// How the weights were named: multitask network or single-task DAC policy.
+    pub fn layout(&self) -> ActorLayout {
+        self.layout
     }
 
     fn input(&self, state: &[f32; STATE_DIM]) -> Vec<f32> {
@@ -189,8 +267,11 @@ impl PolicyActor {
         for layer in &self.host_trunk {
             h = layer.forward(&h, true); // the trunk's last ReLU belongs to the trunk
         }
-        let h = head[0].forward(&h, true);
-        let out = head[1].forward(&h, false);
+        let (last, hidden) = head.split_last().expect("a head has at least one layer");
+        for layer in hidden {
+            h = layer.forward(&h, true);
+        }
+        let out = last.forward(&h, false);
         let mean = std::array::from_fn(|i| out[i]);
         let std = std::array::from_fn(|i| softplus_host(out[ACTION_DIM + i]) + crate::MIN_STD as f32);
         Ok((mean, std))
@@ -213,6 +294,15 @@ impl PolicyActor {
 fn to_action(t: &Tensor) -> Result<[f32; ACTION_DIM]> {
     let v = t.flatten_all()?.to_vec1::<f32>()?;
     v.try_into().map_err(|v: Vec<f32>| anyhow!("the head gave {} action values", v.len()))
+}
+
+/// A single-task actor knows only the main task: only the `fixed` scheduler, which always picks
+/// it, may drive it (any other would label its commands with intentions it never learnt).
+fn check_single_task_scheduler(actor: &PolicyActor, tasks: usize, kind: SchedulerKind) -> Result<()> {
+    if actor.tasks() == 1 && tasks > 1 && kind != SchedulerKind::Fixed {
+        bail!("a single-task actor acts only for the main task: it needs scheduler fixed, not {}", kind.name());
+    }
+    Ok(())
 }
 
 /// Counts of what the node did (logged at shutdown, returned to callers).
@@ -241,6 +331,7 @@ struct PolicyNode {
     actor: PolicyActor,
     pending: Option<(u64, PolicyActor)>,
     scheduler: AnyScheduler,
+    main: Task,
     tasks: Vec<Task>,
     rng: rand_chacha::ChaCha8Rng,
     noise: Noise,
@@ -251,6 +342,59 @@ struct PolicyNode {
     active: usize,
     last: Option<Command>,
     stats: PolicyStats,
+    /// The learned scheduler's rewards: the main task's discriminator, from the latest checkpoint
+    /// that carried one.
+    main_reward: Option<MainTaskReward>,
+    pending_reward: Option<MainTaskReward>,
+    /// (s, a) of the current episode, for the learned scheduler's returns.
+    episode_rows: Vec<([f32; STATE_DIM], [f32; ACTION_DIM])>,
+}
+
+/// The main task's reward, the raw logit of the multitask discriminator (a tanh MLP over the
+/// observation, the absorbing flag and the action), computed on the host like the actor. The
+/// learner ships the discriminator inside `PolicyCheckpoint.data` (tensors `disc/disc.<i>.*`)
+/// when the scheduler is `learned`, whose Q-table needs these rewards at each episode end.
+#[derive(Debug, Clone)]
+pub struct MainTaskReward {
+    layers: Vec<HostLayer>,
+    main: usize,
+}
+
+impl MainTaskReward {
+    /// The discriminator in `bytes` (safetensors), if it holds one; `main` is the main task's
+    /// logit index.
+    pub fn from_safetensors(bytes: &[u8], main: usize) -> Result<Option<MainTaskReward>> {
+        let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).context("not a safetensors buffer")?;
+        let mut layers = Vec::new();
+        while let (Some(w), Some(b)) = (tensors.get(&format!("disc/disc.{}.weight", layers.len())), tensors.get(&format!("disc/disc.{}.bias", layers.len()))) {
+            layers.push(HostLayer::new(&Linear::from_tensors(&w.to_dtype(DType::F32)?, &b.to_dtype(DType::F32)?)?)?);
+        }
+        if layers.is_empty() {
+            return Ok(None);
+        }
+        let inputs = layers[0].inputs;
+        if inputs != STATE_DIM + 1 + ACTION_DIM {
+            bail!("the discriminator reads {inputs} inputs, not observation + flag + action ({})", STATE_DIM + 1 + ACTION_DIM);
+        }
+        let outputs = layers.last().map(|l| l.bias.len()).unwrap_or(0);
+        if main >= outputs {
+            bail!("the discriminator has {outputs} logits; the main task is logit {main}");
+        }
+        Ok(Some(MainTaskReward { layers, main }))
+    }
+
+    /// The main task's logit for (s, a).
+    pub fn reward(&self, state: &[f32; STATE_DIM], action: &[f32; ACTION_DIM]) -> f32 {
+        let mut x: Vec<f32> = state.iter().copied().chain(std::iter::once(0.0)).chain(action.iter().copied()).collect();
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.forward(&x, false);
+            if i < last {
+                x.iter_mut().for_each(|v| *v = v.tanh());
+            }
+        }
+        x[self.main]
+    }
 }
 
 /// Runs the node until shutdown (SIGINT/SIGTERM).
@@ -274,13 +418,20 @@ pub async fn serve(node: &mut RosNode, max_commands: Option<u64>) -> Result<Poli
     let seed = p.int("seed") as u64;
     let actor = match p.string("checkpoint_file") {
         path if path.is_empty() => PolicyActor::random(tasks.len(), p.int("hidden") as usize, seed)?,
-        path => PolicyActor::load(Path::new(&path), tasks.len())?,
+        path => {
+            let bytes = std::fs::read(&path).with_context(|| format!("cannot read {path}"))?;
+            PolicyActor::from_safetensors_for_list(&bytes, tasks.len()).with_context(|| format!("{path} holds no usable actor"))?
+        }
     };
+    if let Err(e) = check_single_task_scheduler(&actor, tasks.len(), kind) {
+        bail!("{}: {e}", p.string("checkpoint_file"));
+    }
     let source = if p.string("source") == "scheduler" { format!("scheduler:{}", kind.name()) } else { "policy".to_string() };
     let mut state = PolicyNode {
         actor,
         pending: None,
         scheduler,
+        main,
         tasks,
         rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_5c4e_d01e),
         noise: Noise::from_seed(seed.wrapping_add(1)),
@@ -291,6 +442,9 @@ pub async fn serve(node: &mut RosNode, max_commands: Option<u64>) -> Result<Poli
         active: 0,
         last: None,
         stats: PolicyStats::default(),
+        main_reward: None,
+        pending_reward: None,
+        episode_rows: Vec::new(),
     };
     let observations = node.subscription::<Observation>("observation", qos::control_stream())?;
     let checkpoints = node.subscription::<PolicyCheckpoint>("policy_checkpoint", qos::policy_checkpoint())?;
@@ -344,15 +498,31 @@ pub async fn serve(node: &mut RosNode, max_commands: Option<u64>) -> Result<Poli
 impl PolicyNode {
     fn receive_checkpoint(&mut self, msg: &PolicyCheckpoint) {
         let expected: Vec<&str> = self.tasks.iter().map(|t| t.name()).collect();
+        // A single-task learner (DAC) announces only the main task.
+        let main_only = msg.tasks.len() == 1 && msg.tasks[0] == self.main.name();
         let checked = if msg.format != "safetensors" {
             Err(anyhow!("format {:?} is not \"safetensors\"", msg.format))
-        } else if !msg.tasks.is_empty() && msg.tasks.iter().map(String::as_str).ne(expected.iter().copied()) {
+        } else if !msg.tasks.is_empty() && !main_only && msg.tasks.iter().map(String::as_str).ne(expected.iter().copied()) {
             Err(anyhow!("its tasks {:?} are not this node's {:?}", msg.tasks, expected))
         } else {
-            PolicyActor::from_safetensors(&msg.data, self.tasks.len())
+            PolicyActor::from_safetensors_for_list(&msg.data, self.tasks.len()).and_then(|actor| {
+                check_single_task_scheduler(&actor, self.tasks.len(), self.scheduler.kind())?;
+                if main_only && actor.tasks() != 1 {
+                    bail!("it announces only the main task {} but holds {} policy heads", self.main, actor.tasks());
+                }
+                Ok(actor)
+            })
         };
         match checked {
             Ok(actor) => {
+                if self.scheduler.kind() == SchedulerKind::Learned {
+                    let main = self.tasks.iter().position(|&t| t == self.main).unwrap_or(0);
+                    match MainTaskReward::from_safetensors(&msg.data, main) {
+                        Ok(Some(r)) => self.pending_reward = Some(r),
+                        Ok(None) => {}
+                        Err(e) => log::warn!("policy checkpoint version {}: its discriminator is unusable ({e:#}); the learned scheduler keeps the previous one", msg.version),
+                    }
+                }
                 let at = self.current.as_ref().map(|(_, e)| format!("during episode {e}")).unwrap_or_else(|| "before the first episode".into());
                 log::info!("received policy checkpoint version {} ({} env steps) {at}; it takes over at the next episode start", msg.version, msg.env_steps);
                 self.pending = Some((msg.version, actor));
@@ -380,11 +550,22 @@ impl PolicyNode {
         let key = (obs.id.env.clone(), obs.id.episode);
         let new_episode = self.current.as_ref() != Some(&key);
         if new_episode {
-            if self.current.is_some() && self.scheduler.kind() != SchedulerKind::Learned {
-                // The learned scheduler's Q-table is updated by the learner, which knows the rewards.
-                if let Err(e) = self.scheduler.end_episode(&[]) {
+            if self.current.is_some() {
+                // The learned scheduler's Q-table learns from the main task's rewards of the
+                // episode, computed with the learner's latest discriminator; the others ignore them.
+                let rewards: Vec<f32> = match (&self.main_reward, self.scheduler.kind()) {
+                    (Some(r), SchedulerKind::Learned) => self.episode_rows.iter().map(|(s, a)| r.reward(s, a)).collect(),
+                    _ => Vec::new(),
+                };
+                if self.scheduler.kind() == SchedulerKind::Learned && rewards.is_empty() {
+                    log::debug!("no discriminator from the learner yet: the learned scheduler's Q-table waits");
+                } else if let Err(e) = self.scheduler.end_episode(&rewards) {
                     log::warn!("scheduler episode end: {e}");
                 }
+            }
+            self.episode_rows.clear();
+            if let Some(r) = self.pending_reward.take() {
+                self.main_reward = Some(r);
             }
             self.scheduler.begin_episode();
             self.current = Some(key);
@@ -409,11 +590,14 @@ impl PolicyNode {
         let action = if explore {
             std::array::from_fn(|_| self.noise.rng().random_range(-1.0f32..=1.0))
         } else if self.eval {
-            self.actor.mean_action(&obs.state, self.active)?
+            self.actor.mean_action(&obs.state, self.actor.head_for(self.active))?
         } else {
-            self.actor.sample_action(&obs.state, self.active, &mut self.noise)?
+            self.actor.sample_action(&obs.state, self.actor.head_for(self.active), &mut self.noise)?
         };
         let now = Instant::now();
+        if self.scheduler.kind() == SchedulerKind::Learned {
+            self.episode_rows.push((obs.state, action));
+        }
         self.stats.commands += 1;
         self.stats.first_command.get_or_insert(now);
         self.stats.last_command = Some(now);
@@ -487,6 +671,130 @@ mod tests {
             let expected: [f32; ACTION_DIM] = std::array::from_fn(|i| (mean[i] + std[i] * drawn[i]).tanh());
             assert_eq!(sampled, expected);
         }
+    }
+
+    fn dac_policy_tensors(hidden: usize, seed: u64, prefix: &str) -> (crate::DacNets, HashMap<String, Tensor>) {
+        let config = crate::DacNetsConfig { hidden, ..crate::DacNetsConfig::default() };
+        let nets = crate::DacNets::new(config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed), DType::F32, &Device::Cpu).unwrap();
+        let tensors = nets.critic_vars().into_iter().chain(nets.policy_vars()).map(|(n, v)| (format!("{prefix}{n}"), v.as_tensor().clone())).collect();
+        (nets, tensors)
+    }
+
+    #[test]
+    fn dac_policy_network_acts_like_dac_nets() {
+        let (nets, tensors) = dac_policy_tensors(32, 7, "net/");
+        assert!(tensors.contains_key("net/policy.2.weight") && !tensors.keys().any(|k| k.contains("trunk")), "{:?}", tensors.keys());
+        let actor = PolicyActor::from_tensors(&tensors, 1).unwrap();
+        assert_eq!((actor.tasks(), actor.layout()), (1, ActorLayout::SingleMlp));
+        let mut state: [f32; STATE_DIM] = std::array::from_fn(|i| (i as f32 * 0.61).cos());
+        for round in 0..3 {
+            state[round] += 0.5;
+            let mut input = state.to_vec();
+            input.push(0.0);
+            let reference = to_action(&nets.mean_action(&Tensor::from_vec(input, (1, 60), &Device::Cpu).unwrap()).unwrap()).unwrap();
+            let host = actor.mean_action(&state, 0).unwrap();
+            assert!(reference.iter().zip(host).all(|(a, b)| (a - b).abs() < 1e-5), "{reference:?} vs {host:?}");
+        }
+        // Written back under the DAC names, and read again to the same actions.
+        let back = PolicyActor::from_safetensors(&actor.to_safetensors().unwrap(), 1).unwrap();
+        let names: Vec<String> = candle_core::safetensors::load_buffer(&actor.to_safetensors().unwrap(), &Device::Cpu).unwrap().into_keys().collect();
+        assert!(names.iter().all(|n| n.starts_with("policy.") && n.matches('.').count() == 2), "{names:?}");
+        assert_eq!(back.layout(), ActorLayout::SingleMlp);
+        assert_eq!(back.mean_action(&state, 0).unwrap(), actor.mean_action(&state, 0).unwrap());
+        assert!(actor.mean_action(&state, 1).is_err());
+    }
+
+    #[test]
+    fn dac_policy_network_is_refused_where_it_does_not_fit() {
+        let (_, tensors) = dac_policy_tensors(16, 1, "");
+        assert!(PolicyActor::from_tensors(&tensors, 6).unwrap_err().to_string().contains("single-task"));
+        let mut one_layer = tensors.clone();
+        one_layer.retain(|k, _| k.starts_with("policy.0."));
+        assert!(PolicyActor::from_tensors(&one_layer, 1).unwrap_err().to_string().contains("at least 2"));
+        let mut gap = tensors.clone();
+        gap.remove("policy.1.weight");
+        // A missing middle layer ends the network at policy.0: too short to act.
+        assert!(PolicyActor::from_tensors(&gap, 1).is_err());
+        let critic_only: HashMap<String, Tensor> = tensors.into_iter().filter(|(k, _)| k.starts_with('q')).collect();
+        assert!(PolicyActor::from_tensors(&critic_only, 1).unwrap_err().to_string().contains("no actor"));
+    }
+
+    #[test]
+    fn heads_may_have_any_number_of_layers() {
+        // Multitask layout with three-layer heads: trunk 60→8→8, heads 8→5→5→8.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let trunk = Mlp::new(&mut rng, &[60, 8, 8], Activation::Relu, DType::F32, &Device::Cpu).unwrap();
+        let heads: Vec<Mlp> = (0..2).map(|_| Mlp::new(&mut rng, &[8, 5, 5, 8], Activation::Relu, DType::F32, &Device::Cpu).unwrap()).collect();
+        let mut tensors: HashMap<String, Tensor> = trunk.vars("trunk").into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        for (i, head) in heads.iter().enumerate() {
+            tensors.extend(head.vars(&format!("policy.{i}")).into_iter().map(|(n, v)| (n, v.as_tensor().clone())));
+        }
+        let actor = PolicyActor::from_tensors(&tensors, 2).unwrap();
+        assert_eq!(actor.layout(), ActorLayout::SharedTrunk);
+        let state: [f32; STATE_DIM] = std::array::from_fn(|i| (i as f32 * 0.2).sin());
+        for task in 0..2 {
+            let candle_mean = to_action(&actor.distribution(&state, task).unwrap().deterministic().unwrap()).unwrap();
+            let host_mean = actor.mean_action(&state, task).unwrap();
+            assert!(candle_mean.iter().zip(host_mean).all(|(a, b)| (a - b).abs() < 1e-5), "{candle_mean:?} vs {host_mean:?}");
+        }
+        let back = PolicyActor::from_safetensors(&actor.to_safetensors().unwrap(), 2).unwrap();
+        assert_eq!(back.mean_action(&state, 1).unwrap(), actor.mean_action(&state, 1).unwrap());
+    }
+
+    fn node_with(kind: SchedulerKind) -> PolicyNode {
+        let scheduler = AnyScheduler::new(kind, Task::Stack).unwrap();
+        let tasks = scheduler.tasks().to_vec();
+        PolicyNode {
+            actor: PolicyActor::random(tasks.len(), 8, 0).unwrap(),
+            pending: None,
+            scheduler,
+            main: Task::Stack,
+            tasks,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(0),
+            noise: Noise::from_seed(0),
+            eval: true,
+            exploration_steps: 0,
+            source: "policy".into(),
+            current: None,
+            active: 2,
+            last: None,
+            stats: PolicyStats::default(),
+            main_reward: None,
+            pending_reward: None,
+            episode_rows: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn single_task_checkpoints_are_served_only_by_the_fixed_scheduler() {
+        let (_, tensors) = dac_policy_tensors(16, 4, "");
+        let dac = PolicyActor::from_tensors(&tensors, 1).unwrap().to_safetensors().unwrap();
+        let msg = |tasks: &[&str], data: &[u8]| PolicyCheckpoint {
+            version: 1,
+            tasks: tasks.iter().map(|t| t.to_string()).collect(),
+            format: "safetensors".into(),
+            data: data.to_vec(),
+            ..Default::default()
+        };
+        let mut fixed = node_with(SchedulerKind::Fixed);
+        fixed.receive_checkpoint(&msg(&["stack"], &dac));
+        let (_, actor) = fixed.pending.take().expect("a DAC checkpoint for the main task is taken");
+        assert_eq!((actor.tasks(), actor.head_for(2)), (1, 0));
+        fixed.receive_checkpoint(&msg(&[], &dac));
+        assert!(fixed.pending.take().is_some());
+        fixed.receive_checkpoint(&msg(&["lift"], &dac));
+        assert!(fixed.pending.is_none() && fixed.stats.checkpoints_rejected == 1);
+        let multitask = PolicyActor::random(6, 8, 1).unwrap().to_safetensors().unwrap();
+        fixed.receive_checkpoint(&msg(&["stack"], &multitask));
+        assert!(fixed.pending.is_none() && fixed.stats.checkpoints_rejected == 2);
+        let mut wrs = node_with(SchedulerKind::WeightedRandomHandcrafted);
+        wrs.receive_checkpoint(&msg(&["stack"], &dac));
+        assert!(wrs.pending.is_none() && wrs.stats.checkpoints_rejected == 1);
+        assert!(check_single_task_scheduler(&actor, 6, SchedulerKind::Recycle).unwrap_err().to_string().contains("scheduler fixed"));
+        let names: Vec<String> = wrs.tasks.iter().map(|t| t.name().to_string()).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        wrs.receive_checkpoint(&msg(&names, &multitask));
+        assert_eq!(wrs.pending.take().map(|(_, a)| a.tasks()), Some(6));
     }
 
     #[test]

@@ -70,20 +70,11 @@ fn move_object_expert_succeeds() {
     assert_rate(Task::MoveObject, REQUIRED);
 }
 
-/// The insert expert squares the block by squeezing it, after spinning it on the tray when it
-/// starts more than about 35° off square, and presses a block caught part-way in down into the
-/// slot; blocks near the diagonal still often run out of the 90-step episode (81 % over 100
-/// episodes, see `experts::insert`). This guards what it achieves (15 of these 20 seeds at the
-/// time of writing) against regressions.
+/// The insert expert squares the block by squeezing it (with the tool shifted along x for a
+/// block near its diagonal) and presses a block caught part-way in down into the slot; it meets
+/// the 90 % target (19 of these 20 seeds, 91 % over seeds 0..99, see `experts::insert`).
 #[test]
-fn insert_expert_keeps_its_measured_rate() {
-    assert_rate(Task::Insert, 14);
-}
-
-/// The target for the insert expert (90 % over 20 episodes), not met yet.
-#[test]
-#[ignore = "the insert expert succeeds in 81 % of 90-step episodes (15 of these 20); blocks within ~10° of the diagonal need spin pushes that take too long"]
-fn insert_expert_meets_the_target_rate() {
+fn insert_expert_succeeds() {
     assert_rate(Task::Insert, REQUIRED);
 }
 

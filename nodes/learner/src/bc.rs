@@ -193,8 +193,8 @@ impl<N: ActorCritic> BcLearner<N> {
             let obs = self.upload(&batch.obs, ROW_DIM)?;
             let action = self.upload(&batch.actions, ACTION_DIM)?;
             let features = self.net.features(&obs, view)?;
-            let policies = self.net.policy(&features, view)?;
-            let predicted = policies[task].deterministic()?;
+            // Only this task's head: the others' outputs would be thrown away.
+            let predicted = self.net.policy_head(&features, task, view)?.deterministic()?;
             let term = (predicted - action)?.sqr()?.mean_all()?;
             total = Some(match total {
                 None => term,
@@ -277,8 +277,7 @@ impl<N: ActorCritic> BcLearner<N> {
                 let obs = self.upload(&batch.obs, ROW_DIM)?;
                 let action = self.upload(&batch.actions, ACTION_DIM)?;
                 let features = self.net.features(&obs, Weights::Detached)?;
-                let predicted =
-                    self.net.policy(&features, Weights::Detached)?[task].deterministic()?;
+                let predicted = self.net.policy_head(&features, task, Weights::Detached)?.deterministic()?;
                 let squared = (predicted - action)?
                     .sqr()?
                     .sum_all()?

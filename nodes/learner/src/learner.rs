@@ -236,7 +236,9 @@ impl<M: LearnerNetworks> Learner<M> {
         self.disc.logits(&self.disc_input(&batch.obs, &batch.action)?, Weights::Detached)
     }
 
-    /// One discriminator step (loss with gradient penalty, AdamW, no clipping).
+    /// One discriminator step (loss with gradient penalty, AdamW, no clipping). On the CPU the
+    /// gradients come from [`Discriminator::loss_and_grads`], elsewhere from autograd through
+    /// [`Discriminator::loss`].
     pub fn update_discriminator(&mut self, batch: &DiscBatch) -> Result<(f64, f64, f64)> {
         let t = self.disc.tasks();
         if batch.expert_obs.len() != t || batch.expert_action.len() != t {
@@ -246,6 +248,12 @@ impl<M: LearnerNetworks> Learner<M> {
         let experts = batch.expert_obs.iter().zip(&batch.expert_action).map(|(o, a)| self.disc_input(o, a)).collect::<Result<Vec<_>>>()?;
         let (n, width) = policy.dims2()?;
         let mix = self.noise.uniform((t * n, width), self.dtype, &self.device)?;
+        if self.device.is_cpu() {
+            // The fused host pass: the same loss and gradients as autograd, about twice as fast.
+            let step = self.disc.loss_and_grads(&policy, &experts, &mix, self.config.gp_lambda)?;
+            self.disc_opt.step_named(&step.grads)?;
+            return Ok((step.bce, step.gradient_penalty, step.expert_accuracy));
+        }
         let loss = self.disc.loss(&policy, &experts, &mix, self.config.gp_lambda)?;
         let grads = loss.total.backward()?;
         self.disc_opt.step(&grads)?;

@@ -15,6 +15,8 @@
 //!   expert-mixed SAC samplers into plain `f32` batches.
 //! - [`bc`]: multitask BC, single-task BC and BC with early stopping.
 //! - [`six_state`]: the paper's six-state toy MDP (`lfgp toy six-state`).
+//! - [`evaluation`]: the reference evaluation protocol in the in-process simulator (50
+//!   deterministic episodes per task, ending at success), `eval.csv` and learning-curve PNGs.
 //!
 //! All randomness (policy samples, interpolation weights, batch indices) comes from the
 //! learner's seeded ChaCha8 stream ([`Learner::noise`]), never from candle's RNG, so a run
@@ -29,7 +31,7 @@ mod optimizer;
 mod sac;
 
 pub use checkpoint::{CheckpointState, STATE_FILE, TENSORS_FILE};
-pub use discriminator::{Discriminator, DiscriminatorConfig, DiscriminatorLoss};
+pub use discriminator::{Discriminator, DiscriminatorConfig, DiscriminatorGrads, DiscriminatorLoss};
 pub use error::{LearnerError, Result};
 pub use learner::{Counters, DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, UpdateMetrics, zero_absorbing_actions};
 pub use optimizer::{Adam, AdamConfig, StepReport, hard_update, polyak_update};
@@ -38,3 +40,6 @@ pub use sac::{ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState
 pub mod replay;
 pub mod six_state;
 pub mod bc;
+pub mod evaluation;
+pub mod transitions;
+pub mod trainer;

@@ -99,6 +99,25 @@ impl Adam {
     /// skips parameters whose `.grad` is `None`.
     pub fn step(&mut self, grads: &GradStore) -> Result<StepReport> {
         let gs: Vec<Option<Tensor>> = self.params.iter().map(|(_, p)| grads.get(p.as_tensor()).map(|g| g.contiguous()).transpose()).collect::<candle_core::Result<_>>()?;
+        self.step_with(gs)
+    }
+
+    /// Applies one step from gradients given by variable name (e.g. computed without autograd);
+    /// variables not named are skipped as in [`Adam::step`]. A name that is not a variable of
+    /// this group, or a gradient of the wrong shape, is an error and nothing is stepped.
+    pub fn step_named(&mut self, grads: &[(String, Tensor)]) -> Result<StepReport> {
+        let mut gs: Vec<Option<Tensor>> = vec![None; self.params.len()];
+        for (name, g) in grads {
+            let i = self.params.iter().position(|(n, _)| n == name).ok_or_else(|| LearnerError::Batch(format!("gradient for {name}, which is not a variable of this optimizer")))?;
+            if g.dims() != self.params[i].1.dims() {
+                return Err(LearnerError::Batch(format!("gradient for {name} has shape {:?}, the variable has {:?}", g.dims(), self.params[i].1.dims())));
+            }
+            gs[i] = Some(g.contiguous()?);
+        }
+        self.step_with(gs)
+    }
+
+    fn step_with(&mut self, gs: Vec<Option<Tensor>>) -> Result<StepReport> {
         let grad_norm = gs.iter().flatten().map(sum_of_squares).sum::<Result<f64>>()?.sqrt();
         let clip_coef = match self.config.max_grad_norm {
             // torch.nn.utils.clip_grad_norm_: coef = max / (norm + 1e-6), clamped to 1.

@@ -190,6 +190,11 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
     if args.vs_torch {
         std::fs::write(&script, TORCH_SCRIPT).with_context(|| format!("writing {}", script.display()))?;
     }
+    // Timings on a shared machine mean little without its load: print it with them.
+    if let Ok(load) = std::fs::read_to_string("/proc/loadavg") {
+        let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        println!("machine load_average={} cpus={cpus}", load.split_whitespace().take(3).collect::<Vec<_>>().join(","));
+    }
     let (mut candle_rates, mut torch_rates) = (Vec::new(), Vec::new());
     for round in 1..=args.rounds {
         let (secs, disc_secs) = match args.method {

@@ -12,10 +12,13 @@ mod bench_dds;
 mod bench_sim;
 mod demo;
 mod driver_check;
+mod eval;
 mod expert;
 mod toy;
 mod policy;
 mod bench_loop;
+mod launch;
+mod learn;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -54,6 +57,14 @@ enum Command {
     /// The policy node (same as `policy_node`): observations in, commands and intentions out.
     #[command(after_help = lfgp_runtime::help_text(&lfgp_policy::node::param_specs()))]
     Policy,
+    /// The learner node (same as `learner_node`): transitions from the actors' topics in, policy checkpoints and evaluations out.
+    #[command(after_help = lfgp_runtime::help_text(&lfgp_learner_node::param_specs()))]
+    Learn,
+    /// A whole experiment from a parameter file: expert data, actors, learner, evaluation.
+    Launch(launch::LaunchArgs),
+    /// Evaluate a saved actor under the reference protocol (50 deterministic episodes per task,
+    /// ending at success); table, eval.csv and learning-curve PNGs.
+    Eval(eval::EvalArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -105,6 +116,9 @@ fn main() -> ExitCode {
         Command::Expert(args) => expert::run(args, ros_args),
         Command::Toy(command) => toy::run(command),
         Command::Policy => policy::run(ros_args),
+        Command::Learn => learn::run(ros_args),
+        Command::Launch(args) => launch::run(args, ros_args),
+        Command::Eval(args) => eval::run(args),
         Command::Bench(Bench::Loop(args)) => bench_loop::run(args, ros_args),
     };
     match result {

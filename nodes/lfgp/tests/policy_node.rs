@@ -7,7 +7,7 @@ use common::*;
 use futures::StreamExt as _;
 use lfgp_msgs::msg::{Command, Intention, Observation, PolicyCheckpoint};
 use lfgp_policy::node::PolicyActor;
-use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
+use lfgp_runtime::qos;
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
@@ -26,17 +26,7 @@ struct Seen {
 /// Watches the loop until the simulator's two episodes are over, publishing a bad and then a
 /// good checkpoint in the middle of episode 0.
 async fn watch(sim: &mut std::process::Child, checkpoint: Vec<u8>) -> Seen {
-    let domain = DOMAIN.to_string();
-    let context = DdsConfig::from_vars(|k| match k {
-        "ROS_DOMAIN_ID" => Some(domain.clone()),
-        "ROS_AUTOMATIC_DISCOVERY_RANGE" => Some("LOCALHOST".into()),
-        _ => None,
-    })
-    .unwrap()
-    .context()
-    .unwrap();
-    let args = RosArgs::split(["--ros-args", "-r", &format!("__ns:={NS}")]).unwrap().1;
-    let mut node = RosNode::start(&context, NodeSpec::new("policy_watcher", Vec::new()), args).unwrap();
+    let mut node = test_node(DOMAIN, NS, "policy_watcher");
     let observations = node.subscription::<Observation>("observation", qos::control_stream()).unwrap();
     let commands = node.subscription::<Command>("command", qos::control_stream()).unwrap();
     let intentions = node.subscription::<Intention>("intention", qos::intention()).unwrap();

@@ -4,26 +4,31 @@
 //!
 //! The gripper's yaw is fixed, so the block is squared by the grasp itself: the pads' squeeze
 //! turns a block up to about 35° off square flush with them (to within about 1°; see the
-//! simulator's `PAD_FRICTION`). Beyond that the pads meet the block near its diagonal and
-//! friction holds it, as with any parallel gripper, so a block further off is first turned by
-//! a *spin*: the closed fingertips push along x on the block's +y side with their near edge
-//! kept 4 mm inside the block's extreme point, so the contact stays at the turning corner with a
-//! long lever arm.
+//! simulator's `PAD_FRICTION`). Beyond that a centred squeeze meets the block's two extreme
+//! corners, on a line through its centre, and friction holds it, as with any parallel gripper.
+//! Such a block gets an *offset squeeze* instead: the tool is shifted along x so that the pads'
+//! inner edge falls between the x positions of those two corners; one pad presses on its
+//! corner, the other on the face next to its own corner, off the centre line, and the pair
+//! turns the block square within a few steps (shoving it about 2 cm along x). Only if a pad of
+//! either offset squeeze would come down on green is the block first turned by a *spin*: the
+//! closed fingertips push along x on the block's +y side with their near edge kept 4 mm inside
+//! the block's extreme point.
 //!
-//! So the expert spins the block below 31° if needed, grasps it 1 cm above its centre (the block
-//! must end 1 cm lower than the tool can go), lets go and squeezes again while it is more than
-//! 1° off, carries it just above the floor to the slot, centres it within 0.4 mm just above the
-//! rim, lowers it in (once inside the walls it keeps going down, so noisy motion does not lift
-//! it out again) and lets go; a descent caught on the rim is retried. A block the pads leave
-//! cocked part-way into the slot (it pivots about the pads' axis) is pressed down once with the
-//! closed fingertips, which seats it; a block still jammed in the slot is put back on the floor
-//! and grasped again. Over 100 seeded 90-step episodes it succeeds in 81 % without action noise
-//! and 52 % with noise 0.1; most failures start within 10° of the diagonal and lose the episode
-//! to spins, or have green beside the slot or on the way.
+//! So the expert squares the block by a squeeze (offset if needed), grasps it 1 cm above its
+//! centre (the block must end 1 cm lower than the tool can go), lets go and squeezes again
+//! while it is more than 1° off, carries it just above the floor to the slot (shoving green
+//! aside if it is in the way), centres it within 0.4 mm just above the rim, lowers it in (once
+//! inside the walls it keeps going down, so noisy motion does not lift it out again) and lets
+//! go; a descent caught on the rim is retried. A block the pads leave cocked part-way into the
+//! slot (it pivots about the pads' axis) is pressed down once with the closed fingertips on its
+//! raised side, which seats it; a block still jammed in the slot is put back on the floor and
+//! grasped again. Over 100 seeded 90-step episodes (seeds 0..99) it succeeds in 91 % without
+//! action noise and 53 % with noise 0.1; the failures at noise 0 mostly have green next to the
+//! slot or beside blue, where blocks collide or a spin is needed.
 
 use super::{Finished, SkillPolicy};
-use crate::motion::{GRIP_OPEN, PAD_DEPTH_BELOW_TOOL, TOOL_Z_MIN};
-use crate::planning::{free_spot, grasp_offset, keeps_other_graspable};
+use crate::motion::{GRIP_OPEN, PAD_DEPTH_BELOW_TOOL, PAD_HALF_WIDTH, TOOL_Z_MIN};
+use crate::planning::{free_spot, grasp_offset, grasp_sweep, keeps_other_graspable};
 use crate::scene_view::{distance2, Block, Footprint, SceneView, Vec2};
 use crate::skills::{holds, Carry, Destination, Grasp, Hover, Press, Release, Skill, TurnPush};
 use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE, SLOT_CENTRES, SLOT_DEPTH, SLOT_SIDE};
@@ -73,6 +78,15 @@ const INSERTED_DZ: f64 = 0.002;
 /// Height the tool waits at once the block is in (m).
 const RETREAT_Z: f64 = 0.2;
 
+/// How far past the corner it misses (towards the block's centre line) the pads' inner edge is
+/// put for an offset squeeze (m; at most to the centre line, for a block so near its diagonal
+/// that its corners are closer together than that).
+const OFFSET_SQUEEZE_EDGE_MARGIN: f64 = 0.001;
+/// Clearance kept between the pads of an offset squeeze and green (m).
+const OFFSET_SQUEEZE_PAD_CLEARANCE: f64 = 0.003;
+/// Room an offset squeeze wants along x on the side it shoves the block to (m).
+const OFFSET_SQUEEZE_ROOM: f64 = 0.02;
+
 /// Tool travel per unit of block travel in a spin push (the block lags, turning).
 const SPIN_TOOL_PER_BLOCK: f64 = 3.0;
 /// Distance kept between a pushed block and a slot opening or the other block (m).
@@ -121,6 +135,10 @@ const CAUGHT_ABOVE_INSERTED: f64 = 0.001;
 const PRESS_BOTTOM_Z: f64 = INSERTED_Z + BLOCK_SIZE / 2.0 + PAD_DEPTH_BELOW_TOOL - 0.001;
 /// Speed of a press (action units).
 const PRESS_SPEED: f64 = 0.3;
+/// How far from the centre of a caught block, towards its raised side, the fingertips press
+/// (m): the closed tips, 20 mm along x, then cover the raised edge (measured: 12 to 15 mm
+/// seat the same blocks, 8 mm fewer).
+const PRESS_LEVER: f64 = 0.013;
 
 /// A block higher than inserted by more than this, near the slot and not flat on the floor,
 /// is jammed in the slot (m).
@@ -140,6 +158,41 @@ impl InsertPolicy {
         // The block moves about a third of the tool's travel; keep it short of any slot.
         let travel = SPIN_TRAVEL.min(SPIN_TOOL_PER_BLOCK * clear_run(view, [dir, 0.0]));
         Skill::TurnPush(TurnPush::spin(Block::Blue, dir, SPIN_OVERLAP, SPIN_SPEED, travel, SPIN_STOP))
+    }
+
+    /// A squeeze that turns a block near its diagonal: the tool is shifted along x so that the
+    /// pads' inner edge lies between the x positions of the block's two extreme corners (the
+    /// ones the pads meet). One pad then presses on its corner, the other on the face next to
+    /// its corner, off the line through the centre: the pair turns the block towards the nearer
+    /// square (and shoves it along x, away from the shifted tool) instead of clamping it
+    /// across its diagonal. The side is chosen to shove the block where there is room, towards
+    /// the slot first; `None` when both sides would put a pad on green.
+    fn offset_squeeze(view: &SceneView) -> Option<Skill> {
+        let yaw = view.blue.yaw().abs();
+        // The extreme corners' distance from the centre line along x.
+        let corner_x = BLOCK_SIZE / 2.0 * (yaw.cos() - yaw.sin());
+        let edge = -corner_x + OFFSET_SQUEEZE_EDGE_MARGIN.min(corner_x);
+        let shift = PAD_HALF_WIDTH + edge;
+        let height = GRASP_HEIGHT.max(TOOL_Z_MIN - view.blue.position[2]);
+        let green = view.green.outline();
+        let pads_clear = |dx: f64| grasp_sweep(&view.blue, [dx, 0.0]).iter().all(|pad| !pad.overlaps(&green, OFFSET_SQUEEZE_PAD_CLEARANCE));
+        // The tool shifted to −x shoves the block to +x, and the other way round.
+        let room = |dx: f64| clear_run(view, [-dx.signum(), 0.0]);
+        let mut sides = [-shift, shift];
+        if room(sides[0]) < OFFSET_SQUEEZE_ROOM && room(sides[1]) > room(sides[0]) {
+            sides.swap(0, 1);
+        }
+        sides.into_iter().find(|&dx| pads_clear(dx)).map(|dx| Skill::Grasp(Grasp::new(Block::Blue, height, [dx, 0.0])))
+    }
+
+    /// The unit direction on the tray towards the raised side of a tilted block (its top face
+    /// slopes down away from it); zero for a block lying flat.
+    fn high_side(block: &crate::scene_view::BlockView) -> Vec2 {
+        let up = block.axes.iter().copied().max_by(|a, b| a[2].abs().total_cmp(&b[2].abs())).unwrap_or([0.0, 0.0, 1.0]);
+        let sign = if up[2] < 0.0 { -1.0 } else { 1.0 };
+        let slope = [-sign * up[0], -sign * up[1]];
+        let length = (slope[0] * slope[0] + slope[1] * slope[1]).sqrt();
+        if length < 1e-6 { [0.0, 0.0] } else { [slope[0] / length, slope[1] / length] }
     }
 
     fn into_slot() -> Skill {
@@ -196,7 +249,11 @@ impl SkillPolicy for InsertPolicy {
         let caught = distance2(view.blue.xy(), SLOT) < CAUGHT_NEAR_SLOT && z < BLOCK_REST_Z - CAUGHT_BELOW_FLOOR_REST && z > INSERTED_Z + CAUGHT_ABOVE_INSERTED;
         if caught && !self.pressed && !view.blue.is_on_floor() {
             self.pressed = true;
-            return Skill::Press(Press::new(view.blue.xy(), PRESS_BOTTOM_Z, PRESS_SPEED));
+            // Press the raised side: the block pivots about the pads' axis through its centre,
+            // so a press there would only push on the pivot.
+            let high = Self::high_side(&view.blue);
+            let at = [view.blue.position[0] + PRESS_LEVER * high[0], view.blue.position[1] + PRESS_LEVER * high[1]];
+            return Skill::Press(Press::new(at, PRESS_BOTTOM_Z, PRESS_SPEED));
         }
         if !view.blue.is_on_floor() && distance2(view.blue.xy(), SLOT) < JAMMED_NEAR_SLOT && view.blue.position[2] > INSERTED_Z + JAMMED_ABOVE_INSERTED {
             self.jammed = true;
@@ -212,6 +269,57 @@ impl SkillPolicy for InsertPolicy {
             let height = GRASP_HEIGHT.max(TOOL_Z_MIN - view.blue.position[2]);
             return Skill::Grasp(Grasp::new(Block::Blue, height, offset));
         }
+        if let Some(squeeze) = Self::offset_squeeze(view) {
+            return squeeze;
+        }
         Self::spin(view)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene_view::BlockView;
+
+    /// A block resting upside down (as the simulator drops them) at `xy` with yaw `yaw`.
+    fn block_at(xy: Vec2, yaw: f64) -> BlockView {
+        let (c, s) = (yaw.cos(), yaw.sin());
+        BlockView { position: [xy[0], xy[1], BLOCK_REST_Z], velocity: [0.0; 3], axes: [[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]] }
+    }
+
+    fn view_with(blue: BlockView, green: BlockView) -> SceneView {
+        SceneView { tool: [0.0, 0.5, 0.25], tool_velocity: [0.0; 3], commanded_tool: [0.0, 0.5, 0.25], fingers: [1.0; 2], previous_fingers: [1.0; 2], blue, green }
+    }
+
+    #[test]
+    fn a_near_diagonal_block_gets_an_offset_squeeze_with_the_pad_edge_between_its_corners() {
+        let yaw = 40f64.to_radians();
+        let view = view_with(block_at([-0.04, 0.5], yaw), block_at([-0.04, 0.62], 0.0));
+        let corner_x = BLOCK_SIZE / 2.0 * (yaw.cos() - yaw.sin());
+        let shift = PAD_HALF_WIDTH - corner_x + OFFSET_SQUEEZE_EDGE_MARGIN;
+        let height = GRASP_HEIGHT.max(TOOL_Z_MIN - BLOCK_REST_Z);
+        // Room on both sides: the tool shifts to −x, shoving the block towards the slot.
+        assert_eq!(InsertPolicy::offset_squeeze(&view), Some(Skill::Grasp(Grasp::new(Block::Blue, height, [-shift, 0.0]))));
+        let edge = -shift + PAD_HALF_WIDTH;
+        assert!(edge.abs() < corner_x, "the pads' inner edge ({edge}) lies between the corners (±{corner_x})");
+        // Green just behind blue on −x, under the pads of that squeeze: the other side is used.
+        let crowded = view_with(block_at([-0.04, 0.5], yaw), block_at([-0.075, 0.55], 0.0));
+        assert_eq!(InsertPolicy::offset_squeeze(&crowded), Some(Skill::Grasp(Grasp::new(Block::Blue, height, [shift, 0.0]))));
+        // The policy uses it for a block beyond the squeeze limit, a plain squeeze below it.
+        let mut policy = InsertPolicy::default();
+        assert!(matches!(policy.next_skill(&view, None), Skill::Grasp(_)));
+        let square_enough = view_with(block_at([-0.04, 0.5], 20f64.to_radians()), block_at([-0.04, 0.62], 0.0));
+        assert_eq!(policy.next_skill(&square_enough, None), Skill::Grasp(Grasp::new(Block::Blue, height, [0.0, 0.0])));
+    }
+
+    #[test]
+    fn the_raised_side_of_a_tilted_block_is_found() {
+        let tilt = 16f64.to_radians();
+        let mut tilted = block_at([0.075, 0.5], 0.0);
+        // The (downward) block z axis leans to −x: its top face slopes down towards +x.
+        tilted.axes = [[tilt.cos(), 0.0, -tilt.sin()], [0.0, -1.0, 0.0], [-tilt.sin(), 0.0, -tilt.cos()]];
+        let high = InsertPolicy::high_side(&tilted);
+        assert!((high[0] + 1.0).abs() < 1e-9 && high[1].abs() < 1e-9, "{high:?}");
+        assert_eq!(InsertPolicy::high_side(&block_at([0.0, 0.5], 0.3)), [0.0, 0.0]);
     }
 }

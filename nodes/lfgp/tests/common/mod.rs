@@ -119,3 +119,18 @@ pub fn peer_result(stdout: &str) -> serde_json::Value {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("peer result is not JSON ({e}): {line}"))
 }
 
+
+/// A DDS participant of the test itself on `domain` (loopback only), as node `name` in `ns`.
+pub fn test_node(domain: u16, ns: &str, name: &str) -> lfgp_runtime::RosNode {
+    let domain = domain.to_string();
+    let context = lfgp_runtime::DdsConfig::from_vars(|k| match k {
+        "ROS_DOMAIN_ID" => Some(domain.clone()),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE" => Some("LOCALHOST".into()),
+        _ => None,
+    })
+    .unwrap()
+    .context()
+    .unwrap();
+    let args = lfgp_runtime::RosArgs::split(["--ros-args", "-r", &format!("__ns:={ns}")]).unwrap().1;
+    lfgp_runtime::RosNode::start(&context, lfgp_runtime::NodeSpec::new(name, Vec::new()), args).unwrap()
+}

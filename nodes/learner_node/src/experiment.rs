@@ -1,0 +1,287 @@
+//! A whole run in one process: the environment, the scheduler, the acting policy, the learner
+//! and the evaluation stepped together in one loop, as the reference code did (one update per
+//! env step after the warm-up, exactly). `lfgp launch` uses it in its in-process mode; the
+//! distributed mode runs the same learner core behind [`crate::node`].
+//!
+//! Online methods (LfGP, DAC) act with the latest actor, swapped in at every episode start like
+//! a policy node does; BC methods train from the expert data alone. Evaluation runs on its own
+//! seeded environments (see [`lfgp_learner::evaluation`]) every `eval_every_steps` and at the
+//! end; results go to the caller's [`EvalSink`] (CSV, curves, reports).
+
+use crate::settings::RunSettings;
+use anyhow::{Context as _, Result, anyhow};
+use candle_core::{DType, Device};
+use lfgp_learner::bc::{BcLearner, EarlyStopping};
+use lfgp_learner::replay::ExpertBuffers;
+use lfgp_learner::trainer::{Method, OnlineTrainer, actor_safetensors_from};
+use lfgp_learner::transitions::Transition;
+use lfgp_policy::node::PolicyActor;
+use lfgp_policy::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decision_step};
+use lfgp_policy::{ActorCritic, ActorCriticConfig, DacNets, DacNetsConfig, MultitaskActorCritic, Noise};
+use lfgp_sim::tasks::task_list;
+use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, Task};
+use rand::{Rng as _, SeedableRng as _};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// One evaluation's results, in the run's task order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EvalPoint {
+    /// Env steps of the run when the actor was taken.
+    pub env_steps: u64,
+    /// Updates of the run when the actor was taken.
+    pub updates: u64,
+    /// Task names.
+    pub tasks: Vec<String>,
+    /// Success rate per task.
+    pub success_rate: Vec<f32>,
+    /// Mean hand-crafted return per task.
+    pub mean_return: Vec<f32>,
+    /// Episodes per task.
+    pub episodes_per_task: u32,
+}
+
+/// Receives each evaluation point: the actor's weights (safetensors) and where the run is.
+pub trait EvalSink {
+    /// Evaluates (and records) `actor` after `env_steps` env steps and `updates` updates.
+    fn evaluate(&mut self, actor: &[u8], env_steps: u64, updates: u64) -> Result<EvalPoint>;
+}
+
+/// What a run did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunSummary {
+    /// Env steps taken (BC: 0).
+    pub env_steps: u64,
+    /// Updates run.
+    pub updates: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Evaluations made.
+    pub evaluations: u64,
+    /// Wall time (s).
+    pub seconds: f64,
+    /// Whether the run stopped early on request.
+    pub stopped: bool,
+}
+
+/// The reset variant the main task trains from.
+pub fn reset_variant(main: Task) -> ResetVariant {
+    if main == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
+}
+
+/// Writes a log line at most every `period`.
+struct Throttle {
+    last: Instant,
+    period: Duration,
+}
+
+impl Throttle {
+    fn new(period: Duration) -> Throttle {
+        Throttle { last: Instant::now(), period }
+    }
+    fn due(&mut self) -> bool {
+        if self.last.elapsed() >= self.period {
+            self.last = Instant::now();
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The device named by the settings.
+pub fn device(s: &RunSettings) -> Result<Device> {
+    let ordinal = match s.device.as_str() {
+        "cpu" => None,
+        "cuda" => Some(0),
+        other => Some(other.strip_prefix("cuda:").and_then(|n| n.parse().ok()).ok_or_else(|| anyhow!("device must be cpu, cuda or cuda:N, not {other:?}"))?),
+    };
+    lfgp_policy::select_device(ordinal).map_err(|e| anyhow!("device {:?}: {e}", s.device))
+}
+
+/// Runs an online method (LfGP or DAC) in process. Resumes from `<out_dir>/checkpoint` when
+/// one is there. `stop` ends the run at the next episode boundary (with a checkpoint).
+pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink, stop: &Arc<AtomicBool>) -> Result<RunSummary> {
+    let started = Instant::now();
+    let device = device(s)?;
+    let mut trainer = OnlineTrainer::new(s.method, s.online, experts, &device)?;
+    let mut scheduler = match s.method {
+        Method::Lfgp => AnyScheduler::new(s.scheduler, s.main)?,
+        _ => AnyScheduler::new(SchedulerKind::Fixed, s.main)?,
+    };
+    let mut last_eval = 0u64;
+    if OnlineTrainer::find_checkpoint(&s.out_dir).is_some() {
+        let state = trainer.restore(&s.out_dir)?.clone();
+        last_eval = state.extra.get("last_eval").and_then(|v| v.as_u64()).unwrap_or(0);
+        if let Some(json) = state.extra.get("scheduler").and_then(|v| v.as_str()) {
+            scheduler = AnyScheduler::from_json(json).context("the checkpoint's scheduler state does not parse")?;
+        }
+        log::info!("resumed from {} at {} env steps, {} updates", s.out_dir.join("checkpoint").display(), state.env_steps, trainer.updates());
+    }
+    // The acting head index of each scheduler task within the learned tasks.
+    let learned = &s.tasks;
+    let head_of = |t: Task| -> usize { learned.iter().position(|&x| x == t).unwrap_or(0) };
+    let env_tasks = task_list(s.main);
+    let mut env = PlayEnv::new(EnvConfig { tasks: env_tasks, episode_steps: s.episode_steps, ..EnvConfig::default() }, s.seed)?;
+    let mut episode = trainer.state().episodes;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed ^ 0x5eed_5c4e_d01e ^ episode);
+    let mut noise = Noise::from_seed(s.seed.wrapping_add(1).wrapping_add(episode.wrapping_mul(0x9E37_79B9)));
+    let mut progress = Throttle::new(Duration::from_secs(10));
+    let mut updates_at_checkpoint = trainer.updates();
+    let mut stopped = false;
+    let mut episode_obs = Vec::new();
+    let mut episode_actions = Vec::new();
+    let mut evaluations = 0;
+    log::info!(
+        "{} on {} ({} tasks: {}), {} env steps, warm-up {}, exploration {}, UTD {}",
+        s.method.name(),
+        s.main.name(),
+        learned.len(),
+        s.task_names().join(", "),
+        s.total_env_steps,
+        s.online.buffer_warmup,
+        s.exploration_steps,
+        s.online.updates_per_step
+    );
+    while trainer.state().env_steps < s.total_env_steps {
+        if stop.load(Ordering::Relaxed) {
+            stopped = true;
+            break;
+        }
+        let actor = PolicyActor::from_safetensors(&trainer.actor_safetensors()?, learned.len())?;
+        let mut obs = env.reset(s.seed.wrapping_mul(1_000_003).wrapping_add(episode), reset_variant(s.main));
+        scheduler.begin_episode();
+        episode_obs.clear();
+        episode_actions.clear();
+        let mut head = head_of(s.main);
+        for step in 0..s.episode_steps {
+            if is_decision_step(step as usize) {
+                let decision = scheduler.choose(&mut rng)?;
+                head = head_of(scheduler.tasks()[decision.index]);
+            }
+            let explore = trainer.state().env_steps < s.exploration_steps;
+            let action: [f32; 4] = if explore { std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0)) } else { actor.sample_action(&obs, head, &mut noise)? };
+            let result = env.step(action)?;
+            let last = step + 1 == s.episode_steps || result.truncated;
+            let t = Transition {
+                env: "in_process".into(),
+                episode,
+                step,
+                obs,
+                action: action.map(|a| a.clamp(-1.0, 1.0)),
+                next_obs: result.observation,
+                task: learned[head].name().into(),
+                last,
+            };
+            episode_obs.extend_from_slice(&obs);
+            episode_actions.extend_from_slice(&t.action);
+            trainer.add(&t)?;
+            trainer.update_owed()?;
+            obs = result.observation;
+            let steps = trainer.state().env_steps;
+            if s.eval_due(steps, last_eval) {
+                sink.evaluate(&trainer.actor_safetensors()?, steps, trainer.updates())?;
+                last_eval = steps;
+                evaluations += 1;
+            }
+            if progress.due() {
+                let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+                let m = trainer.last_metrics();
+                log::info!(
+                    "env steps {steps}/{} ({:.0}/s), updates {}, episode {episode}{}",
+                    s.total_env_steps,
+                    rate,
+                    trainer.updates(),
+                    m.map(|m| format!(", critic loss {:.3}, disc bce {:.3}, reward {:.2}", m.sac.critic_loss, m.disc_bce, m.reward_mean)).unwrap_or_default()
+                );
+            }
+            if last || steps >= s.total_env_steps {
+                break;
+            }
+        }
+        let rewards = if scheduler.kind() == SchedulerKind::Learned { trainer.main_task_rewards(&episode_obs, &episode_actions)? } else { Vec::new() };
+        scheduler.end_episode(&rewards)?;
+        episode += 1;
+        let due = s.checkpoint_every_updates > 0 && trainer.updates() >= updates_at_checkpoint + s.checkpoint_every_updates;
+        if due {
+            save(&mut trainer, s, &scheduler, last_eval)?;
+            updates_at_checkpoint = trainer.updates();
+        }
+    }
+    save(&mut trainer, s, &scheduler, last_eval)?;
+    std::fs::write(s.out_dir.join("actor.safetensors"), trainer.actor_safetensors()?).with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
+    Ok(RunSummary {
+        env_steps: trainer.state().env_steps,
+        updates: trainer.updates(),
+        episodes: trainer.state().episodes,
+        evaluations,
+        seconds: started.elapsed().as_secs_f64(),
+        stopped,
+    })
+}
+
+fn save(trainer: &mut OnlineTrainer, s: &RunSettings, scheduler: &AnyScheduler, last_eval: u64) -> Result<()> {
+    trainer.set_extra(serde_json::json!({ "last_eval": last_eval, "scheduler": scheduler.to_json(), "main_task": s.main.name(), "tasks": s.task_names() }));
+    trainer.save(&s.out_dir).with_context(|| format!("cannot checkpoint the run into {}", s.out_dir.display()))
+}
+
+/// The acting tensors of a BC network as actor safetensors.
+fn bc_actor<N: ActorCritic>(net: &N) -> Result<Vec<u8>> {
+    let tensors = net.critic_vars().into_iter().chain(net.policy_vars()).map(|(n, v)| (format!("net/{n}"), v.as_tensor().clone())).collect();
+    Ok(actor_safetensors_from(tensors)?)
+}
+
+/// Trains `bc` for its configured updates, handing the actor to `sink` at every evaluation
+/// point (BC has no env steps: its curves are drawn against updates, the LfGP cadence).
+fn train_bc<N: ActorCritic>(bc: &mut BcLearner<N>, experts: &ExpertBuffers, rng: &mut rand_chacha::ChaCha8Rng, sink: &mut dyn EvalSink, evaluations: &mut u64) -> Result<()> {
+    let as_learner_error = |e: anyhow::Error| lfgp_learner::LearnerError::Config(format!("{e:#}"));
+    bc.train(experts, rng, |u, net| {
+        *evaluations += 1;
+        let actor = bc_actor(net).map_err(as_learner_error)?;
+        sink.evaluate(&actor, u, u).map(|_| ()).map_err(as_learner_error)
+    })?;
+    Ok(())
+}
+
+/// Runs a BC method (multitask BC, BC, BC with early stopping) from the expert data alone:
+/// `total_env_steps` updates, evaluated every `eval_every_steps` updates (the LfGP cadence)
+/// and at the end (early stopping: once, with the best weights).
+pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) -> Result<RunSummary> {
+    let started = Instant::now();
+    let device = device(s)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed);
+    std::fs::create_dir_all(&s.out_dir).with_context(|| format!("cannot create {}", s.out_dir.display()))?;
+    let mut evaluations = 0;
+    let updates;
+    let actor;
+    match s.method {
+        Method::MultitaskBc => {
+            let cfg = ActorCriticConfig { hidden: s.online.sizes.hidden, tasks: s.tasks.len(), ..ActorCriticConfig::default() };
+            let net = MultitaskActorCritic::new(cfg, &mut rng, DType::F32, &device)?;
+            let mut bc = BcLearner::new(net, s.bc)?;
+            train_bc(&mut bc, &experts, &mut rng, sink, &mut evaluations)?;
+            updates = bc.updates();
+            actor = bc_actor(bc.net())?;
+        }
+        Method::Bc | Method::BcEarlyStop => {
+            let cfg = DacNetsConfig { hidden: s.online.sizes.hidden, ..DacNetsConfig::default() };
+            let net = DacNets::new(cfg, &mut rng, DType::F32, &device)?;
+            let mut bc = BcLearner::new(net, s.bc)?;
+            if s.method == Method::BcEarlyStop {
+                let params = EarlyStopping { patience: s.bc_patience, ..EarlyStopping::default() };
+                let report = bc.train_early_stopping(&experts, params, &mut rng)?;
+                log::info!("BC stopped after {} epochs (best epoch {}, validation loss {:.5})", report.validation_losses.len(), report.best_epoch, report.best_validation_loss);
+                sink.evaluate(&bc_actor(bc.net())?, bc.updates(), bc.updates())?;
+                evaluations += 1;
+            } else {
+                train_bc(&mut bc, &experts, &mut rng, sink, &mut evaluations)?;
+            }
+            updates = bc.updates();
+            actor = bc_actor(bc.net())?;
+        }
+        other => return Err(anyhow!("{} is not a BC method", other.name())),
+    }
+    std::fs::write(s.out_dir.join("actor.safetensors"), actor).with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
+    Ok(RunSummary { env_steps: 0, updates, episodes: 0, evaluations, seconds: started.elapsed().as_secs_f64(), stopped: false })
+}

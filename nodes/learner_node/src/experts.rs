@@ -1,0 +1,68 @@
+//! Expert data for a run: per-task expert buffers read from demonstration bags, collected first
+//! with the scripted experts (reference protocol) when the run names no bag.
+
+use crate::settings::RunSettings;
+use anyhow::{Context as _, Result, bail};
+use lfgp_expert::collect::{Collection, collect};
+use lfgp_expert::guide::Protocol;
+use lfgp_expert::scripted::ScriptedDemonstrator;
+use lfgp_learner::replay::ExpertBuffers;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+/// The bag directory a run collects into when it is given none.
+pub fn collected_bag_dir(out_dir: &Path) -> PathBuf {
+    out_dir.join("expert_bag")
+}
+
+/// The run's demonstration bags: the configured ones, or the one collected into
+/// `<out_dir>/expert_bag` (collected now unless a previous start of the run already did).
+pub fn expert_bags(s: &RunSettings, stop: &Arc<AtomicBool>) -> Result<Vec<PathBuf>> {
+    if !s.expert_bags.is_empty() {
+        for bag in &s.expert_bags {
+            if !bag.exists() {
+                bail!("expert bag {} does not exist", bag.display());
+            }
+        }
+        return Ok(s.expert_bags.clone());
+    }
+    let dir = collected_bag_dir(&s.out_dir);
+    if dir.join("metadata.yaml").is_file() {
+        log::info!("using the expert bag collected earlier in {}", dir.display());
+        return Ok(vec![dir]);
+    }
+    if dir.exists() {
+        // A collection killed before it finished: its bag is incomplete; collect afresh.
+        log::warn!("{} holds an unfinished collection; collecting again", dir.display());
+        std::fs::remove_dir_all(&dir).with_context(|| format!("cannot remove {}", dir.display()))?;
+    }
+    std::fs::create_dir_all(&s.out_dir).with_context(|| format!("cannot create {}", s.out_dir.display()))?;
+    let collection = Collection {
+        main: s.main,
+        protocol: Protocol::Reference { regular_pairs: s.expert_pairs_per_task, extra_final_pairs: s.expert_extra_final_pairs },
+        out: dir.clone(),
+        seed: s.seed.wrapping_add(1_000_003),
+        max_episodes: 200 * (s.expert_pairs_per_task + s.expert_extra_final_pairs) as u64 + 1000,
+        stop: stop.clone(),
+    };
+    log::info!(
+        "collecting expert data for {} with the scripted experts ({} + {} pairs per task) into {}",
+        s.main.name(),
+        s.expert_pairs_per_task,
+        s.expert_extra_final_pairs,
+        dir.display()
+    );
+    let summary = collect(&collection, &mut ScriptedDemonstrator::new(0.0, collection.seed))?;
+    log::info!("collected {} episodes ({} kept) in {:.1} s", summary.progress.episodes, summary.progress.kept, summary.seconds);
+    Ok(vec![dir])
+}
+
+/// Per-task expert buffers, in the run's task order, from `bags`.
+pub fn load_expert_buffers(s: &RunSettings, bags: &[PathBuf]) -> Result<ExpertBuffers> {
+    let data = lfgp_bags::read_expert_buffers(bags).with_context(|| format!("cannot read expert data from {}", bags.iter().map(|b| b.display().to_string()).collect::<Vec<_>>().join(", ")))?;
+    let labels: Vec<&str> = s.tasks.iter().map(|t| t.name()).collect();
+    let buffers = ExpertBuffers::from_expert_data(&data, &labels).context("the expert bags do not cover the run's tasks")?;
+    log::info!("expert data: {} transitions over {} task(s)", buffers.transitions(), buffers.tasks());
+    Ok(buffers)
+}

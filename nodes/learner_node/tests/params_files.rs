@@ -1,0 +1,72 @@
+//! Every parameter file in `params/` is valid for the nodes it addresses, and the paper's files
+//! say what the code's defaults say (one source of truth, checked both ways).
+
+use lfgp_learner_node::{RunSettings, param_specs};
+use lfgp_runtime::{NodeIdentity, Params, RosArgs};
+use std::path::{Path, PathBuf};
+
+fn params_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params")
+}
+
+fn resolve(file: &Path, node: &str, specs: Vec<lfgp_runtime::ParamSpec>) -> Params {
+    let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
+    let identity = NodeIdentity::resolve("/lfgp", node, &args).unwrap();
+    Params::resolve(specs, &args, &identity).unwrap_or_else(|e| panic!("{}: {e}", file.display()))
+}
+
+#[test]
+fn every_experiment_file_is_complete_and_valid() {
+    let tasks = ["stack", "unstack_stack", "bring", "insert"];
+    let methods = ["lfgp", "lfgp_wrs", "lfgp_learned", "lfgp_no_sched", "dac", "multitask_bc", "bc", "bc_early_stop"];
+    for task in tasks {
+        for method in methods {
+            let file = params_dir().join(format!("{task}_{method}.yaml"));
+            assert!(file.is_file(), "{} is missing", file.display());
+            let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
+            assert_eq!(s.main.name(), task, "{}", file.display());
+            let expected_method = if method.starts_with("lfgp") { "lfgp" } else { method };
+            assert_eq!(s.method.name(), expected_method, "{}", file.display());
+            let scheduler = match method {
+                "lfgp" => "wrs_hc",
+                "lfgp_wrs" => "wrs",
+                "lfgp_learned" => "learned",
+                _ => "fixed",
+            };
+            assert_eq!(s.scheduler.name(), scheduler, "{}", file.display());
+            assert_eq!(s.total_env_steps, if task == "insert" { 4_000_000 } else { 2_000_000 }, "{}", file.display());
+            assert_eq!((s.eval_every, s.eval_episodes, s.seed), (100_000, 50, 1), "{}", file.display());
+            // The paper's hyperparameters are the code's defaults, both ways.
+            assert_eq!(s.online.learner, lfgp_learner::LearnerConfig::default(), "{}", file.display());
+            let defaults = RunSettings::from_params(&resolve(&file, "nobody", param_specs())).unwrap();
+            assert_eq!(s.online.learner, defaults.online.learner, "{}", file.display());
+            assert_eq!((s.online.batch_size, s.online.buffer_warmup, s.exploration_steps, s.online.replay_capacity), (256, 25_000, 50_000, 4_000_000), "{}", file.display());
+            assert_eq!((s.online.sizes.hidden, s.online.sizes.disc_hidden), (256, 256), "{}", file.display());
+            assert_eq!(s.bc.lr, 1e-5, "{}", file.display());
+            assert_eq!(s.tasks.len(), if s.method.multitask() { lfgp_sim::tasks::task_list(s.main).len() } else { 1 });
+        }
+    }
+}
+
+#[test]
+fn the_quickstart_file_is_valid() {
+    let file = params_dir().join("quickstart.yaml");
+    let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
+    assert_eq!(s.main.name(), "reach");
+    assert!(s.total_env_steps <= 100_000);
+}
+
+#[test]
+fn wrong_values_are_refused_with_the_parameter_named() {
+    let dir = std::env::temp_dir().join(format!("lfgp-params-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.yaml");
+    for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step")] {
+        std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    {text}\n")).unwrap();
+        let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
+        let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
+        let err = Params::resolve(param_specs(), &args, &identity).unwrap_err().to_string();
+        assert!(err.contains(name), "{text}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

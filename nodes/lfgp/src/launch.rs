@@ -1,0 +1,280 @@
+//! `lfgp launch FILE.yaml`: a whole experiment from one parameter file.
+//!
+//! The file is a ROS 2 parameter file. Its `learner` section (see `lfgp learn --help`) says what
+//! is trained and how; `/**` values (e.g. `main_task`, `seed`) reach every node; `sim` and
+//! `policy` sections tune the actors; the `launch` section says how to run it:
+//! - `mode: in_process` (default): one process steps the environment, the scheduler, the
+//!   acting policy and the learner together, the reference's synchronous schedule (exactly
+//!   `updates_per_step` updates per env step) — fastest on one machine, and deterministic;
+//! - `mode: processes`: `actors` simulator + policy node pairs (namespaces `/actor_1`, …) and one
+//!   learner node as separate processes talking over DDS, as they would across machines.
+//! Expert data come from `expert_bags`, or are collected first with the scripted experts.
+//! Results (eval.csv, learning curves, table, checkpoints, actor) go to `out_dir`.
+
+use anyhow::{Context as _, Result, bail};
+use lfgp_learner_node::experiment::{self, RunSummary};
+use lfgp_learner_node::report::Recorder;
+use lfgp_learner_node::{RunSettings, param_specs};
+use lfgp_runtime::{NodeIdentity, ParamSpec, Params, RosArgs};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ExitCode};
+use std::time::{Duration, Instant};
+
+/// Options of `lfgp launch`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "The launch section's parameters:\n\n".to_string() + &lfgp_runtime::help_text(&launch_specs()) + "\n\nThe learner section's parameters:\n\n" + &lfgp_runtime::help_text(&param_specs()))]
+pub struct LaunchArgs {
+    /// The experiment's parameter file (ROS 2 layout), e.g. params/stack_lfgp.yaml; without
+    /// one, the quick start (params/quickstart.yaml, built into the binary).
+    pub file: Option<PathBuf>,
+    /// Override the learner's out_dir.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override the launch mode (in_process or processes).
+    #[arg(long)]
+    pub mode: Option<String>,
+}
+
+/// The `launch` section's parameters.
+pub fn launch_specs() -> Vec<ParamSpec> {
+    vec![
+        ParamSpec::string("mode", "in_process", "in_process: one process, synchronous; processes: separate nodes over DDS").choices(&["in_process", "processes"]),
+        ParamSpec::int("actors", 1, "processes mode: simulator + policy node pairs").range(1.0, 64.0),
+        ParamSpec::string_array("methods", &[], "in_process mode: train these methods one after the other on the same expert data, each into out_dir/<method>, and draw out_dir/comparison.png (empty: the learner's method into out_dir)"),
+        ParamSpec::double("timeout_s", 0.0, "processes mode: stop everything after this long (0: when the learner finishes)").range(0.0, 1.0e9),
+    ]
+}
+
+/// Parameters of node `name` from the file plus the command line's overrides: `-p name:=value`
+/// overrides the learner section, `-p launch:name:=value` the launch section.
+fn section(file: &Path, name: &str, specs: Vec<ParamSpec>, extra: &RosArgs) -> Result<Params> {
+    use lfgp_runtime::args::ParamSource;
+    let mut args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()])?.1;
+    args.params.extend(extra.params.iter().filter(|p| match p {
+        ParamSource::Override { node: None, .. } => name == "learner",
+        ParamSource::Override { node: Some(n), .. } => n == name,
+        _ => true,
+    }).cloned());
+    let identity = NodeIdentity::resolve("/lfgp", name, &args)?;
+    Ok(Params::resolve(specs, &args, &identity)?)
+}
+
+/// The quick start's parameter file, built in so `lfgp launch` runs anywhere without files.
+const QUICKSTART: &str = include_str!("../../../params/quickstart.yaml");
+
+/// Entry point.
+pub fn run(mut args: LaunchArgs, ros_args: RosArgs) -> Result<ExitCode> {
+    let file = match &args.file {
+        Some(file) if !file.is_file() => bail!("parameter file {} does not exist", file.display()),
+        Some(file) => file.clone(),
+        None => {
+            // Written where the run's results go, so the run's settings sit beside them.
+            let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs/quickstart"));
+            std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            let file = out.join("quickstart.yaml");
+            std::fs::write(&file, QUICKSTART).with_context(|| format!("cannot write {}", file.display()))?;
+            log::info!("no parameter file given: running the built-in quick start ({})", file.display());
+            args.out = Some(out);
+            file
+        }
+    };
+    let args = LaunchArgs { file: Some(file), ..args };
+    let file_path = args.file.clone().expect("set above");
+    let launch = section(&file_path, "launch", launch_specs(), &ros_args).with_context(|| format!("the launch section of {}", file_path.display()))?;
+    let learner = section(&file_path, "learner", param_specs(), &ros_args).with_context(|| format!("the learner section of {}", file_path.display()))?;
+    let mut settings = RunSettings::from_params(&learner)?;
+    if let Some(out) = &args.out {
+        settings.out_dir = out.clone();
+    }
+    let mode = args.mode.clone().unwrap_or_else(|| launch.string("mode"));
+    let methods = launch.string_array("methods");
+    match mode.as_str() {
+        "in_process" if !methods.is_empty() => several(&args, &settings, &methods, &ros_args),
+        "in_process" => in_process(&settings),
+        "processes" => processes(&args, &settings, &launch, &ros_args),
+        other => bail!("--mode must be in_process or processes, not {other:?}"),
+    }
+}
+
+fn in_process(s: &RunSettings) -> Result<ExitCode> {
+    lfgp_learner_node::node::set_update_threads(s.threads);
+    let stop = lfgp_expert::cli::stop_on_signals()?;
+    let started = Instant::now();
+    let bags = lfgp_learner_node::experts::expert_bags(s, &stop)?;
+    let experts = lfgp_learner_node::experts::load_expert_buffers(s, &bags)?;
+    let collected = started.elapsed().as_secs_f64();
+    let mut recorder = Recorder::new(s)?;
+    let summary: RunSummary = if s.method.online() { experiment::run_online(s, experts, &mut recorder, &stop)? } else { experiment::run_bc(s, experts, &mut recorder)? };
+    finish(s, &recorder, &summary, collected, started)
+}
+
+/// Several methods in process, one after the other, on one expert bag.
+fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: &RosArgs) -> Result<ExitCode> {
+    let stop = lfgp_expert::cli::stop_on_signals()?;
+    let started = Instant::now();
+    let bags = lfgp_learner_node::experts::expert_bags(base, &stop)?;
+    let collected = started.elapsed().as_secs_f64();
+    let mut main_rows = Vec::new();
+    let mut lines = Vec::new();
+    for method in methods {
+        let mut extra = ros_args.clone();
+        extra.params.push(lfgp_runtime::args::ParamSource::Override { node: None, name: "method".into(), value: method.clone() });
+        let learner = section(args.file.as_deref().expect("resolved in run"), "learner", param_specs(), &extra)?;
+        let mut s = RunSettings::from_params(&learner)?;
+        s.out_dir = base.out_dir.join(method);
+        s.expert_bags = bags.clone();
+        lfgp_learner_node::node::set_update_threads(s.threads);
+        let experts = lfgp_learner_node::experts::load_expert_buffers(&s, &bags)?;
+        let method_started = Instant::now();
+        let mut recorder = Recorder::new(&s)?;
+        let summary = if s.method.online() { experiment::run_online(&s, experts, &mut recorder, &stop)? } else { experiment::run_bc(&s, experts, &mut recorder)? };
+        finish(&s, &recorder, &summary, 0.0, method_started)?;
+        let rows = lfgp_learner::evaluation::read_csv(&s.out_dir.join(lfgp_learner_node::report::EVAL_CSV)).unwrap_or_default();
+        main_rows.extend(rows.into_iter().filter(|r| r.task == s.main));
+        let rate = recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).map(|i| p.success_rate[i]));
+        lines.push(format!("{}={}", s.method.name(), rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into())));
+        if summary.stopped {
+            break;
+        }
+    }
+    if !main_rows.is_empty() {
+        let path = base.out_dir.join("comparison.png");
+        lfgp_learner::evaluation::plot_learning_curves(&main_rows, Some(base.main), &path)?;
+        println!("main-task learning curves of every method: {}", path.display());
+    }
+    println!("launch main_task={} {} collect_s={collected:.1} total_s={:.1}", base.main.name(), lines.join(" "), started.elapsed().as_secs_f64());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn finish(s: &RunSettings, recorder: &Recorder, summary: &RunSummary, collected: f64, started: Instant) -> Result<ExitCode> {
+    if let Some(table) = recorder.table() {
+        println!("{table}");
+    }
+    println!("results in {}: eval.csv, learning_curves.png, eval_table.md, actor.safetensors", s.out_dir.display());
+    let last = recorder.last();
+    let main_rate = last.and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).map(|i| p.success_rate[i]));
+    println!(
+        "launch method={} main_task={} env_steps={} updates={} evaluations={} main_success_rate={} collect_s={:.1} total_s={:.1}{}",
+        s.method.name(),
+        s.main.name(),
+        summary.env_steps,
+        summary.updates,
+        summary.evaluations,
+        main_rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into()),
+        collected,
+        started.elapsed().as_secs_f64(),
+        if summary.stopped { " stopped=true" } else { "" }
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Kills the children when dropped (also on an error path).
+struct Children(Vec<(String, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.0 {
+            terminate(child);
+        }
+        for (name, child) in &mut self.0 {
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = child.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            if let Ok(None) = child.try_wait() {
+                log::warn!("{name} did not stop on SIGTERM; killing it");
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+        }
+    }
+}
+
+fn terminate(child: &Child) {
+    // SIGTERM lets every node finish cleanly (the learner checkpoints).
+    // SAFETY: kill(2) on a child's pid has no memory-safety preconditions.
+    unsafe {
+        libc_kill(child.id() as i32, 15);
+    }
+}
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &RosArgs) -> Result<ExitCode> {
+    let exe = std::env::current_exe().context("cannot find the lfgp executable to start the nodes")?;
+    let file = args.file.as_deref().expect("resolved in run").display().to_string();
+    let actors = launch.int("actors").max(1) as usize;
+    let namespaces: Vec<String> = (1..=actors).map(|i| format!("/actor_{i}")).collect();
+    let stop = lfgp_expert::cli::stop_on_signals()?;
+    let started = Instant::now();
+    // Collect the expert data first (once), so every process agrees on the bag.
+    let bags = lfgp_learner_node::experts::expert_bags(s, &stop)?;
+    let bag_list = format!("[{}]", bags.iter().map(|b| format!("\"{}\"", b.display())).collect::<Vec<_>>().join(","));
+    // Only overrides aimed at a node (`-p learner:hidden:=64`) are passed on: each node takes
+    // its own, while a plain `-p name:=value` would reach nodes that do not declare it.
+    let overrides: Vec<String> = ros_args
+        .params
+        .iter()
+        .filter_map(|p| match p {
+            lfgp_runtime::args::ParamSource::Override { node: Some(node), name, value } => Some(format!("{node}:{name}:={value}")),
+            _ => None,
+        })
+        .flat_map(|o| ["-p".to_string(), o])
+        .collect();
+    let mut children = Children(Vec::new());
+    let spawn = |what: &str, ns: &str, extra: &[String]| -> Result<Child> {
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.arg(what).args(["--ros-args", "-r", &format!("__ns:={ns}"), "--params-file", &file]).args(&overrides).args(extra);
+        cmd.spawn().with_context(|| format!("cannot start lfgp {what} in {ns}"))
+    };
+    let variant = if s.main == lfgp_sim::Task::UnstackStack { "unstack_stack" } else { "" };
+    for (i, ns) in namespaces.iter().enumerate() {
+        let seed = s.seed.wrapping_mul(1000).wrapping_add(i as u64 * 100_000);
+        let sim_params = [format!("main_task:={}", s.main.name()), format!("variant:={variant}"), format!("seed:={seed}")];
+        let sim_args: Vec<String> = sim_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
+        children.0.push((format!("sim {ns}"), spawn("sim", ns, &sim_args)?));
+        let scheduler = if s.method == lfgp_learner::trainer::Method::Lfgp { s.scheduler.name() } else { "fixed" };
+        let exploration = s.exploration_steps / actors as u64;
+        let policy_params = [
+            format!("main_task:={}", s.main.name()),
+            format!("scheduler:={scheduler}"),
+            format!("hidden:={}", s.online.sizes.hidden),
+            format!("exploration_steps:={exploration}"),
+            format!("seed:={}", seed + 1),
+            "mode:=train".to_string(),
+        ];
+        let policy_args: Vec<String> = policy_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
+        children.0.push((format!("policy {ns}"), spawn("policy", ns, &policy_args)?));
+    }
+    let learner_params = [format!("actors:=[{}]", namespaces.join(",")), format!("expert_bags:={bag_list}"), format!("out_dir:={}", s.out_dir.display())];
+    let learner_args: Vec<String> = learner_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
+    let mut learner = spawn("learn", "/lfgp", &learner_args)?;
+    let timeout = launch.double("timeout_s");
+    let status = loop {
+        if let Some(status) = learner.try_wait()? {
+            break Some(status);
+        }
+        if stop.load(std::sync::atomic::Ordering::Relaxed) || (timeout > 0.0 && started.elapsed().as_secs_f64() > timeout) {
+            terminate(&learner);
+            break learner.wait().ok();
+        }
+        children.0.retain_mut(|(name, child)| match child.try_wait() {
+            Ok(Some(st)) => {
+                log::warn!("{name} exited ({st}); the learner keeps learning from the other actors");
+                false
+            }
+            _ => true,
+        });
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    drop(children);
+    let ok = status.is_some_and(|s| s.success());
+    println!("launch mode=processes method={} main_task={} actors={actors} learner_ok={ok} total_s={:.1}", s.method.name(), s.main.name(), started.elapsed().as_secs_f64());
+    Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}

@@ -1,0 +1,42 @@
+# The quick start (the README's main command): on a 2-core CPU, in one process.
+# Collects scripted demonstrations of reach's task list, trains a reduced LfGP (small networks,
+# short warm-up, faster policy learning rate) and multitask BC on the same bag, evaluates both
+# every few thousand env steps and writes runs/quickstart/<method>/{eval.csv,learning_curves.png,
+# eval_table.md} and runs/quickstart/comparison.png.
+/**:
+  ros__parameters:
+    main_task: reach
+launch:
+  ros__parameters:
+    mode: in_process
+    methods: [lfgp, multitask_bc]   # run one after the other, same expert bag
+/**/learner:
+  ros__parameters:
+    method: lfgp
+    scheduler: wrs
+    seed: 1
+    hidden: 64
+    disc_hidden: 64
+    batch_size: 64
+    total_env_steps: 30000
+    buffer_warmup: 2000
+    exploration_steps: 2000
+    updates_per_step: 1.0
+    replay_capacity: 100000
+    policy_lr: 3.0e-4
+    critic_lr: 3.0e-4
+    alpha_lr: 3.0e-4
+    disc_lr: 3.0e-4
+    tau: 5.0e-3
+    initial_alpha: 0.01
+    eval_every_steps: 5000
+    eval_episodes: 10
+    eval_episode_steps: 90
+    eval_threads: 2
+    episode_steps: 90          # short episodes: more resets, more varied starts in a short run
+    expert_pairs_per_task: 200
+    expert_extra_final_pairs: 50
+    bc_lr: 3.0e-4
+    publish_every_updates: 500
+    checkpoint_every_updates: 5000
+    out_dir: runs/quickstart

@@ -1,0 +1,28 @@
+# unstack_stack / bc_early_stop: single-task BC with early stopping (70/30 split, patience 100 epochs).
+# The paper's settings (reference implementation: run_lfgp.py, train_lfgp_sac.py).
+# Run: lfgp launch params/unstack_stack_bc_early_stop.yaml   (add --mode processes for separate nodes over DDS)
+/**:
+  ros__parameters:
+    main_task: unstack_stack
+launch:
+  ros__parameters:
+    mode: in_process        # in_process | processes
+    actors: 1               # processes mode: simulator + policy node pairs
+/**/learner:
+  ros__parameters:
+    method: bc_early_stop
+    scheduler: fixed
+    seed: 1
+    hidden: 256
+    disc_hidden: 256
+    batch_size: 256
+    total_env_steps: 2000000     # updates (the same count as LfGP)
+    eval_every_steps: 100000
+    eval_episodes: 50
+    eval_episode_steps: 360
+    episode_steps: 360
+    expert_pairs_per_task: 800
+    expert_extra_final_pairs: 200
+    out_dir: runs/unstack_stack_bc_early_stop
+    bc_lr: 1.0e-5
+    bc_patience: 100
