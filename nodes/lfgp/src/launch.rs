@@ -131,7 +131,7 @@ fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: 
         finish(&s, &recorder, &summary, 0.0, method_started)?;
         let rows = lfgp_learner::evaluation::read_csv(&s.out_dir.join(lfgp_learner_node::report::EVAL_CSV)).unwrap_or_default();
         main_rows.extend(rows.into_iter().filter(|r| r.task == s.main));
-        let rate = recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).map(|i| p.success_rate[i]));
+        let rate = recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
         lines.push(format!("{}={}", s.method.name(), rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into())));
         if summary.stopped {
             break;
@@ -152,7 +152,7 @@ fn finish(s: &RunSettings, recorder: &Recorder, summary: &RunSummary, collected:
     }
     println!("results in {}: eval.csv, learning_curves.png, eval_table.md, actor.safetensors", s.out_dir.display());
     let last = recorder.last();
-    let main_rate = last.and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).map(|i| p.success_rate[i]));
+    let main_rate = last.and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
     println!(
         "launch method={} main_task={} env_steps={} updates={} evaluations={} main_success_rate={} collect_s={:.1} total_s={:.1}{}",
         s.method.name(),
