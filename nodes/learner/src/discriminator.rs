@@ -131,19 +131,9 @@ impl Discriminator {
     /// `policy` `(n, input_dim)`; `experts[i]` `(n, input_dim)` for task `i` (the same `n`);
     /// `mix` `(T·n, input_dim)` uniform [0, 1) interpolation weights; `gp_lambda` is λ (10).
     pub fn loss(&self, policy: &Tensor, experts: &[Tensor], mix: &Tensor, gp_lambda: f64) -> Result<DiscriminatorLoss> {
+        self.check_loss_inputs(policy, experts, mix)?;
         let t = self.tasks;
-        let (n, width) = policy.dims2()?;
-        if experts.len() != t {
-            return Err(LearnerError::Batch(format!("the discriminator has {t} tasks but got {} expert batches", experts.len())));
-        }
-        for (i, e) in experts.iter().enumerate() {
-            if e.dims() != [n, width] {
-                return Err(LearnerError::Batch(format!("expert batch {i} has shape {:?}, expected [{n}, {width}] like the policy batch", e.dims())));
-            }
-        }
-        if mix.dims() != [t * n, width] {
-            return Err(LearnerError::Batch(format!("interpolation weights have shape {:?}, expected [{}, {width}]", mix.dims(), t * n)));
-        }
+        let n = policy.dims2()?.0;
         let expert = Tensor::cat(experts, 0)?;
         let logits = self.logits(&Tensor::cat(&[policy, &expert], 0)?, Weights::Online)?;
         let policy_logits = logits.narrow(0, 0, n)?;
