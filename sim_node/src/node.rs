@@ -456,6 +456,8 @@ impl SimNode {
             self.publish_all(node, true).await;
             if self.max_episodes > 0 && self.episode + 1 >= self.max_episodes {
                 log::info!("finished {} episode(s)", self.episode + 1);
+                // Let reliable readers take the last observation before the writer goes away.
+                tokio::time::sleep(std::time::Duration::from_millis(500)).await;
                 return false;
             }
             if !self.auto_reset {
