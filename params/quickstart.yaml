@@ -1,8 +1,9 @@
 # The quick start (the README's main command): on a 2-core CPU, in one process.
 # Collects scripted demonstrations of reach's task list, trains a reduced LfGP (small networks,
-# short warm-up, faster policy learning rate) and multitask BC on the same bag, evaluates both
-# every few thousand env steps and writes runs/quickstart/<method>/{eval.csv,learning_curves.png,
-# eval_table.md} and runs/quickstart/comparison.png.
+# short warm-up, faster policy learning rate, normalised observations, a slower discriminator,
+# gamma 0.95) and multitask BC on the same bag, evaluates both every few thousand env steps and
+# writes runs/quickstart/<method>/{eval.csv,learning_curves.png,eval_table.md} and
+# runs/quickstart/comparison.png. Why each reduction: README, "The quick start: what it reaches".
 /**:
   ros__parameters:
     main_task: reach
@@ -18,7 +19,7 @@ launch:
     hidden: 64
     disc_hidden: 64
     batch_size: 64
-    total_env_steps: 30000
+    total_env_steps: 50000
     buffer_warmup: 2000
     exploration_steps: 2000
     updates_per_step: 1.0
@@ -26,11 +27,15 @@ launch:
     policy_lr: 3.0e-4
     critic_lr: 3.0e-4
     alpha_lr: 3.0e-4
-    disc_lr: 3.0e-4
+    disc_lr: 3.0e-5            # 10x slower than the paper: a discriminator that separates perfectly
+                               # within a few thousand updates drives every reward to about -7 and
+                               # the critic apart (loss in the thousands)
     tau: 5.0e-3
+    gamma: 0.95                # short horizon: reach needs about 20 steps, and Q stays in tens
+    normalize_obs: true        # expert mean and spread: positions of a few cm become visible
     initial_alpha: 0.01
     eval_every_steps: 5000
-    eval_episodes: 10
+    eval_episodes: 20
     eval_episode_steps: 90
     eval_threads: 2
     episode_steps: 90          # short episodes: more resets, more varied starts in a short run

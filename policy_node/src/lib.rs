@@ -18,6 +18,7 @@ mod layers;
 mod noise;
 mod squashed_gaussian;
 pub mod node;
+pub mod obs_norm;
 pub mod schedulers;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
@@ -25,4 +26,5 @@ pub use dac_nets::{DacNets, DacNetsConfig};
 pub use device::select_device;
 pub use layers::{Activation, HostFloat, HostMat, Linear, Mlp, Weights, add_row, host_matmul, mul_row, tanh, tanh_f32_in_place};
 pub use noise::{Noise, NoiseState};
+pub use obs_norm::ObsNormalizer;
 pub use squashed_gaussian::{MIN_STD, SquashedGaussian, SquashedSample, softplus};

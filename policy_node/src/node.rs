@@ -14,6 +14,7 @@
 //! that always acts for the main task, which is the only task it knows.
 
 use crate::layers::{Activation, Linear, Mlp, Weights};
+use crate::obs_norm::ObsNormalizer;
 use crate::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decision_step};
 use crate::{ActorCritic, ActorCriticConfig, MultitaskActorCritic, Noise};
 use anyhow::{Context as _, Result, anyhow, bail};
@@ -70,6 +71,8 @@ pub struct PolicyActor {
     /// candle's per-op overhead (about half the policy's time per step in `lfgp bench loop`).
     host_trunk: Vec<HostLayer>,
     host_heads: Vec<Vec<HostLayer>>,
+    /// The observation normaliser the networks were trained with, if any.
+    normalizer: Option<ObsNormalizer>,
 }
 
 /// One layer's weights as host vectors, PyTorch layout (`weight` row-major `(out, in)`).
@@ -98,11 +101,32 @@ impl HostLayer {
             .chunks_exact(self.inputs)
             .zip(&self.bias)
             .map(|(row, b)| {
-                let v = b + row.iter().zip(x).map(|(w, x)| w * x).sum::<f32>();
+                let v = b + dot(row, x);
                 if relu { v.max(0.0) } else { v }
             })
             .collect()
     }
+}
+
+/// `Σ aᵢ·bᵢ` over eight independent partial sums: a plain left-to-right sum is one dependency
+/// chain the compiler may not reorder (float addition is not associative), so it runs a scalar
+/// multiply-add per cycle at best; eight lanes vectorise (about 4× faster for the policy here).
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    const LANES: usize = 8;
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0f32; LANES];
+    for (ra, rb) in a.chunks_exact(LANES).zip(b.chunks_exact(LANES)) {
+        for k in 0..LANES {
+            acc[k] += ra[k] * rb[k];
+        }
+    }
+    let tail = n - n % LANES;
+    let mut sum = (acc[0] + acc[4]) + (acc[1] + acc[5]) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for i in tail..n {
+        sum += a[i] * b[i];
+    }
+    sum
 }
 
 fn softplus_host(x: f32) -> f32 {
@@ -178,7 +202,8 @@ impl PolicyActor {
         let heads: Vec<Mlp> = heads.into_iter().map(|h| Mlp::from_layers(h, Activation::Relu)).collect();
         let host_trunk = HostLayer::layers(&trunk)?;
         let host_heads = heads.iter().map(HostLayer::layers).collect::<Result<Vec<_>>>()?;
-        Ok(PolicyActor { layout, trunk, heads, obs_dim, host_trunk, host_heads })
+        let normalizer = ObsNormalizer::from_tensors(tensors)?;
+        Ok(PolicyActor { layout, trunk, heads, obs_dim, host_trunk, host_heads, normalizer })
     }
 
     /// Whether `tensors` hold the single-task policy network (no trunk, `policy.0.weight`).
@@ -226,6 +251,9 @@ impl PolicyActor {
                 layers.enumerate().flat_map(|(i, l)| l.vars(&format!("policy.{i}"))).map(|(n, v)| (n, v.as_tensor().clone())).collect()
             }
         };
+        if let Some(norm) = &self.normalizer {
+            tensors.extend(norm.tensors()?);
+        }
         tensors.sort_by(|a, b| a.0.cmp(&b.0));
         Ok(safetensors::serialize(tensors, None)?)
     }
@@ -245,8 +273,16 @@ impl PolicyActor {
         self.layout
     }
 
+    /// The observation normaliser the actor applies, if any.
+    pub fn normalizer(&self) -> Option<&ObsNormalizer> {
+        self.normalizer.as_ref()
+    }
+
     fn input(&self, state: &[f32; STATE_DIM]) -> Vec<f32> {
         let mut input = state.to_vec();
+        if let Some(norm) = &self.normalizer {
+            norm.apply(&mut input);
+        }
         input.resize(self.obs_dim, 0.0); // the absorbing flag: a live state is never absorbing
         input
     }
@@ -358,6 +394,7 @@ struct PolicyNode {
 pub struct MainTaskReward {
     layers: Vec<HostLayer>,
     main: usize,
+    normalizer: Option<ObsNormalizer>,
 }
 
 impl MainTaskReward {
@@ -380,12 +417,15 @@ impl MainTaskReward {
         if main >= outputs {
             bail!("the discriminator has {outputs} logits; the main task is logit {main}");
         }
-        Ok(Some(MainTaskReward { layers, main }))
+        Ok(Some(MainTaskReward { layers, main, normalizer: ObsNormalizer::from_tensors(&tensors)? }))
     }
 
     /// The main task's logit for (s, a).
     pub fn reward(&self, state: &[f32; STATE_DIM], action: &[f32; ACTION_DIM]) -> f32 {
         let mut x: Vec<f32> = state.iter().copied().chain(std::iter::once(0.0)).chain(action.iter().copied()).collect();
+        if let Some(norm) = &self.normalizer {
+            norm.apply(&mut x);
+        }
         let last = self.layers.len() - 1;
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(&x, false);
@@ -648,6 +688,42 @@ mod tests {
         assert!(PolicyActor::from_safetensors(&bytes, 7).unwrap_err().to_string().contains("policy.6"));
         assert!(PolicyActor::from_safetensors(&bytes, 5).unwrap_err().to_string().contains("more than 5"));
         assert!(PolicyActor::from_safetensors(b"not safetensors", 6).is_err());
+    }
+
+    #[test]
+    fn a_normalising_actor_acts_on_normalised_states_and_keeps_its_normaliser() {
+        let plain = PolicyActor::random(5, 32, 4).unwrap();
+        let rows: Vec<Vec<f32>> = (0..8).map(|k| (0..STATE_DIM).map(|i| ((i * 7 + k * 13) as f32 * 0.11).sin() * (1.0 + i as f32)).collect()).collect();
+        let norm = ObsNormalizer::fit(rows.iter().map(|r| r.as_slice())).unwrap();
+        let mut tensors: HashMap<String, Tensor> = candle_core::safetensors::load_buffer(&plain.to_safetensors().unwrap(), &Device::Cpu).unwrap();
+        tensors.extend(norm.tensors().unwrap());
+        let normalising = PolicyActor::from_tensors(&tensors, 5).unwrap();
+        assert_eq!(normalising.normalizer(), Some(&norm));
+        let state: [f32; STATE_DIM] = std::array::from_fn(|i| rows[3][i]);
+        let mut normalised = state;
+        norm.apply(&mut normalised);
+        for task in 0..5 {
+            assert_eq!(normalising.mean_action(&state, task).unwrap(), plain.mean_action(&normalised, task).unwrap());
+            // The candle path (the learner's) normalises the same way.
+            let d = normalising.distribution(&state, task).unwrap();
+            let candle_mean = to_action(&d.deterministic().unwrap()).unwrap();
+            assert!(candle_mean.iter().zip(normalising.mean_action(&state, task).unwrap()).all(|(a, b)| (a - b).abs() < 1e-5));
+        }
+        assert_ne!(normalising.mean_action(&state, 0).unwrap(), plain.mean_action(&state, 0).unwrap());
+        // Saved and loaded, the normaliser stays with the weights.
+        let again = PolicyActor::from_safetensors(&normalising.to_safetensors().unwrap(), 5).unwrap();
+        assert_eq!(again.normalizer(), Some(&norm));
+        assert_eq!(plain.normalizer(), None);
+    }
+
+    #[test]
+    fn dot_products_match_a_plain_sum() {
+        for n in [0usize, 1, 7, 8, 9, 60, 64, 257] {
+            let a: Vec<f32> = (0..n).map(|i| (i as f32 * 0.3).cos()).collect();
+            let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.7).sin()).collect();
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
+            assert!((dot(&a, &b) as f64 - plain).abs() < 1e-5 * (1.0 + n as f64), "n = {n}");
+        }
     }
 
     #[test]

@@ -14,6 +14,7 @@
 
 use crate::error::{LearnerError, Result};
 use crate::learner::{DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, UpdateMetrics};
+use lfgp_policy::ObsNormalizer;
 use crate::replay::{Batch, ExpertBuffers, ExpertMix, ROW_DIM, ReplayBuffer, sample_sac_batch};
 use crate::sac::SacBatch;
 use crate::transitions::Transition;
@@ -95,6 +96,11 @@ pub struct OnlineConfig {
     pub replay_capacity: usize,
     /// Share of each discriminator expert batch drawn from final transitions (0.95).
     pub final_proportion: f64,
+    /// Initial share of expert rows in each SAC batch (0.1; decays by 0.99999 per update).
+    pub expert_rate: f64,
+    /// Normalise observations with the expert data's mean and spread before every network
+    /// (not in the reference; see `lfgp_policy::obs_norm`). The actor checkpoints carry it.
+    pub normalize_obs: bool,
     /// Seed of the networks and of every update's noise.
     pub seed: u64,
 }
@@ -110,6 +116,8 @@ impl Default for OnlineConfig {
             updates_per_step: 1.0,
             replay_capacity: crate::replay::REFERENCE_CAPACITY,
             final_proportion: crate::replay::FINAL_SAMPLE_PROPORTION,
+            expert_rate: crate::replay::EXPERT_RATE,
+            normalize_obs: false,
             seed: 0,
         }
     }
@@ -147,6 +155,8 @@ pub struct TrainerState {
 const LEARNER_DIR: &str = "learner";
 const REPLAY_FILE: &str = "replay.bin";
 const TRAINER_FILE: &str = "trainer.json";
+/// The actor (with the observation normaliser) inside a run checkpoint.
+pub const ACTOR_FILE: &str = "actor.safetensors";
 
 /// Turns transitions into LfGP or DAC updates.
 pub struct OnlineTrainer {
@@ -159,6 +169,7 @@ pub struct OnlineTrainer {
     sac_rows: Batch,
     policy_rows: Batch,
     expert_rows: Batch,
+    normalizer: Option<ObsNormalizer>,
     last_metrics: Option<UpdateMetrics>,
 }
 
@@ -177,21 +188,34 @@ impl OnlineTrainer {
         if config.main_index >= tasks {
             return Err(LearnerError::Config(format!("main task index {} is outside the {tasks} task(s)", config.main_index)));
         }
-        if config.batch_size == 0 || !(config.updates_per_step >= 0.0 && config.updates_per_step.is_finite()) || !(0.0..=1.0).contains(&config.final_proportion) {
-            return Err(LearnerError::Config(format!("batch_size > 0, a finite updates_per_step ≥ 0 and final_proportion in [0, 1] are needed, got {config:?}")));
+        if config.batch_size == 0 || !(config.updates_per_step >= 0.0 && config.updates_per_step.is_finite()) || !(0.0..=1.0).contains(&config.final_proportion) || !(0.0..=1.0).contains(&config.expert_rate) {
+            return Err(LearnerError::Config(format!("batch_size > 0, a finite updates_per_step ≥ 0, and final_proportion and expert_rate in [0, 1] are needed, got {config:?}")));
         }
         let replay = ReplayBuffer::new(config.replay_capacity).map_err(|e| LearnerError::Config(e.to_string()))?;
         let state = TrainerState { method: method.name().into(), ..TrainerState::default() };
+        // Fitted on every expert state (all tasks): a pure function of the expert data, so a
+        // resumed run given the same data gets the same map.
+        let normalizer = match config.normalize_obs {
+            true => {
+                let rows = (0..experts.tasks()).flat_map(|t| {
+                    let buffer = experts.task(t).buffer();
+                    (0..buffer.len()).map(move |i| buffer.obs(i))
+                });
+                Some(ObsNormalizer::fit(rows).map_err(|e| LearnerError::Config(format!("observation normaliser: {e:#}")))?)
+            }
+            false => None,
+        };
         Ok(OnlineTrainer {
             config,
             learner,
             replay,
             experts,
             state,
-            mix: ExpertMix::default(),
+            mix: ExpertMix { rate: config.expert_rate, ..ExpertMix::default() },
             sac_rows: Batch::with_capacity(config.batch_size),
             policy_rows: Batch::with_capacity(config.batch_size),
             expert_rows: Batch::with_capacity(config.batch_size * tasks),
+            normalizer,
             last_metrics: None,
         })
     }
@@ -281,8 +305,8 @@ impl OnlineTrainer {
             return Ok(None);
         }
         let metrics = match &mut self.learner {
-            AnyLearner::Lfgp(l) => Self::update_with(l, &self.config, &self.replay, &self.experts, &mut self.mix, &mut self.sac_rows, &mut self.policy_rows, &mut self.expert_rows)?,
-            AnyLearner::Dac(l) => Self::update_with(l, &self.config, &self.replay, &self.experts, &mut self.mix, &mut self.sac_rows, &mut self.policy_rows, &mut self.expert_rows)?,
+            AnyLearner::Lfgp(l) => Self::update_with(l, &self.config, &self.replay, &self.experts, &mut self.mix, &mut self.sac_rows, &mut self.policy_rows, &mut self.expert_rows, self.normalizer.as_ref())?,
+            AnyLearner::Dac(l) => Self::update_with(l, &self.config, &self.replay, &self.experts, &mut self.mix, &mut self.sac_rows, &mut self.policy_rows, &mut self.expert_rows, self.normalizer.as_ref())?,
         };
         self.state.owed_updates -= 1.0;
         self.last_metrics = Some(metrics);
@@ -308,6 +332,7 @@ impl OnlineTrainer {
         sac_rows: &mut Batch,
         policy_rows: &mut Batch,
         expert_rows: &mut Batch,
+        normalizer: Option<&ObsNormalizer>,
     ) -> Result<UpdateMetrics> {
         let n = config.batch_size;
         let batch_err = |e: crate::replay::ReplayError| LearnerError::Batch(e.to_string());
@@ -319,6 +344,11 @@ impl OnlineTrainer {
         replay.sample_uniform(n, rng, policy_rows).map_err(batch_err)?;
         experts.sample_discriminator_batch(n, config.final_proportion, rng, expert_rows).map_err(batch_err)?;
         sample_sac_batch(replay, experts, config.main_index, mix, n, rng, sac_rows).map_err(batch_err)?;
+        if let Some(norm) = normalizer {
+            for rows in [&mut policy_rows.obs, &mut expert_rows.obs, &mut sac_rows.obs, &mut sac_rows.next_obs] {
+                norm.apply_rows(rows, ROW_DIM);
+            }
+        }
         let (dtype, device) = (learner.dtype(), learner.device().clone());
         let up = |v: &[f32], rows: usize, width: usize| -> Result<Tensor> { Ok(Tensor::from_slice(v, (rows, width), &device)?.to_dtype(dtype)?) };
         let tasks = experts.tasks();
@@ -348,6 +378,9 @@ impl OnlineTrainer {
             with_flag.extend_from_slice(row);
             with_flag.push(0.0);
         }
+        if let Some(norm) = &self.normalizer {
+            norm.apply_rows(&mut with_flag, ROW_DIM);
+        }
         let main = self.config.main_index;
         let logits = match &self.learner {
             AnyLearner::Lfgp(l) => l.rewards(&SacBatch::from_host(&with_flag, actions, &with_flag, rows, l.dtype(), l.device())?)?,
@@ -360,27 +393,38 @@ impl OnlineTrainer {
     /// The acting networks as safetensors bytes (trunk and policy heads, or DAC's policy
     /// network), the payload of a `PolicyCheckpoint` and a policy node's weight file.
     pub fn actor_safetensors(&self) -> Result<Vec<u8>> {
-        let tensors = match &self.learner {
+        actor_safetensors_from(self.tensors_with_normalizer()?)
+    }
+
+    /// The learner's checkpoint tensors plus the observation normaliser (as `net/obs_norm.*`).
+    fn tensors_with_normalizer(&self) -> Result<Vec<(String, Tensor)>> {
+        let mut tensors = match &self.learner {
             AnyLearner::Lfgp(l) => l.checkpoint_tensors(),
             AnyLearner::Dac(l) => l.checkpoint_tensors(),
         };
-        actor_safetensors_from(tensors)
+        if let Some(norm) = &self.normalizer {
+            let norm = norm.tensors().map_err(|e| LearnerError::Checkpoint(format!("{e:#}")))?;
+            tensors.extend(norm.into_iter().map(|(n, t)| (format!("net/{n}"), t)));
+        }
+        Ok(tensors)
+    }
+
+    /// The observation normaliser of the run, if it normalises.
+    pub fn normalizer(&self) -> Option<&ObsNormalizer> {
+        self.normalizer.as_ref()
     }
 
     /// The acting networks and the discriminator (`disc/disc.<i>.*`) as safetensors: what a
     /// policy node with the learned scheduler needs, whose Q-table learns from the main task's
     /// discriminator rewards.
     pub fn actor_and_discriminator_safetensors(&self) -> Result<Vec<u8>> {
-        let tensors = match &self.learner {
-            AnyLearner::Lfgp(l) => l.checkpoint_tensors(),
-            AnyLearner::Dac(l) => l.checkpoint_tensors(),
-        };
+        let tensors = self.tensors_with_normalizer()?;
         serialise_sorted(
             tensors
                 .into_iter()
                 .filter_map(|(name, t)| {
                     let keep = name.starts_with("disc/");
-                    match name.strip_prefix("net/").filter(|n| n.starts_with("trunk.") || n.starts_with("policy.")) {
+                    match name.strip_prefix("net/").filter(|n| is_actor_tensor(n)) {
                         Some(n) => Some((n.to_string(), t)),
                         None if keep => Some((name, t)),
                         None => None,
@@ -409,6 +453,9 @@ impl OnlineTrainer {
             AnyLearner::Dac(l) => l.save(&tmp.join(LEARNER_DIR))?,
         }
         self.replay.save(&tmp.join(REPLAY_FILE)).map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
+        // The acting policy with its observation normaliser, which the learner's tensors lack:
+        // what `lfgp eval` and a policy node load from a run checkpoint.
+        std::fs::write(tmp.join(ACTOR_FILE), self.actor_safetensors()?).map_err(io(&tmp))?;
         let mut state = self.state.clone();
         state.expert_mix = Some(self.mix);
         let json = serde_json::to_vec_pretty(&state).map_err(|e| LearnerError::Checkpoint(e.to_string()))?;
@@ -462,7 +509,13 @@ fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
 /// The acting tensors among a learner's checkpoint tensors (`net/trunk.*`, `net/policy.*`),
 /// renamed without the `net/` prefix and serialised as safetensors.
 pub fn actor_safetensors_from(tensors: Vec<(String, Tensor)>) -> Result<Vec<u8>> {
-    serialise_sorted(tensors.into_iter().filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| n.starts_with("trunk.") || n.starts_with("policy.")).map(|n| (n.to_string(), t))).collect())
+    serialise_sorted(tensors.into_iter().filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t))).collect())
+}
+
+/// Whether a network tensor belongs to the acting policy: the trunk, the policy heads and the
+/// observation normaliser.
+fn is_actor_tensor(name: &str) -> bool {
+    name.starts_with("trunk.") || name.starts_with("policy.") || name.starts_with("obs_norm.")
 }
 
 /// `f32` CPU copies of `tensors`, sorted by name, as safetensors bytes.
@@ -529,6 +582,8 @@ mod tests {
     fn resumed_run_continues_bit_for_bit() {
         let dir = std::env::temp_dir().join(format!("lfgp-trainer-resume-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
+        // With the observation normaliser, which a resumed run fits again from the same data.
+        let config = || OnlineConfig { normalize_obs: true, ..config() };
         let steps: Vec<Transition> = (0..30).map(|k| transition(if k % 2 == 0 { "/a" } else { "/b" }, k, k % 10 == 9)).collect();
         let mut straight = OnlineTrainer::new(Method::Lfgp, config(), experts(3), &Device::Cpu).unwrap();
         for t in &steps {
@@ -542,6 +597,9 @@ mod tests {
         }
         first.save(&dir).unwrap();
         first.save(&dir).unwrap(); // a second save replaces the first cleanly
+        let (current, _, _) = checkpoint_paths(&dir);
+        let saved_actor = std::fs::read(current.join(ACTOR_FILE)).unwrap();
+        assert_eq!(saved_actor, first.actor_safetensors().unwrap());
         drop(first);
         let mut resumed = OnlineTrainer::new(Method::Lfgp, config(), experts(3), &Device::Cpu).unwrap();
         resumed.restore(&dir).unwrap();
@@ -579,22 +637,37 @@ mod tests {
 
     #[test]
     fn policy_nodes_compute_the_same_main_task_rewards_from_a_checkpoint() {
-        let t = OnlineTrainer::new(Method::Lfgp, config(), experts(3), &Device::Cpu).unwrap();
         let rows: Vec<Transition> = (0..5).map(|k| transition("/a", k, false)).collect();
         let obs: Vec<f32> = rows.iter().flat_map(|r| r.obs).collect();
         let actions: Vec<f32> = rows.iter().flat_map(|r| r.action).collect();
-        let expected = t.main_task_rewards(&obs, &actions).unwrap();
-        let bytes = t.actor_and_discriminator_safetensors().unwrap();
-        let reward = lfgp_policy::node::MainTaskReward::from_safetensors(&bytes, 2).unwrap().expect("the discriminator is in the checkpoint");
-        for (r, e) in rows.iter().zip(&expected) {
-            let got = reward.reward(&r.obs, &r.action);
-            assert!((got - e).abs() < 1e-4 * (1.0 + e.abs()), "{got} vs {e}");
+        let mut plain_rewards = Vec::new();
+        for normalize_obs in [false, true] {
+            let t = OnlineTrainer::new(Method::Lfgp, OnlineConfig { normalize_obs, ..config() }, experts(3), &Device::Cpu).unwrap();
+            assert_eq!(t.normalizer().is_some(), normalize_obs);
+            let expected = t.main_task_rewards(&obs, &actions).unwrap();
+            let bytes = t.actor_and_discriminator_safetensors().unwrap();
+            let reward = lfgp_policy::node::MainTaskReward::from_safetensors(&bytes, 2).unwrap().expect("the discriminator is in the checkpoint");
+            for (r, e) in rows.iter().zip(&expected) {
+                let got = reward.reward(&r.obs, &r.action);
+                assert!((got - e).abs() < 1e-4 * (1.0 + e.abs()), "normalize_obs {normalize_obs}: {got} vs {e}");
+            }
+            // The actor still loads from the same bytes, with the normaliser when the run has one;
+            // a plain actor checkpoint has no discriminator.
+            let actor = lfgp_policy::node::PolicyActor::from_safetensors(&bytes, 3).unwrap();
+            assert_eq!(actor.normalizer(), t.normalizer());
+            let plain = lfgp_policy::node::PolicyActor::from_safetensors(&t.actor_safetensors().unwrap(), 3).unwrap();
+            assert_eq!(plain.normalizer(), t.normalizer());
+            assert!(lfgp_policy::node::MainTaskReward::from_safetensors(&t.actor_safetensors().unwrap(), 2).unwrap().is_none());
+            assert!(lfgp_policy::node::MainTaskReward::from_safetensors(&bytes, 7).is_err());
+            if normalize_obs {
+                // Same seed, same weights: only the normaliser differs, and it is applied.
+                assert!(expected.iter().zip(&plain_rewards).any(|(a, b): (&f32, &f32)| (a - b).abs() > 1e-3), "{expected:?} vs {plain_rewards:?}");
+            } else {
+                plain_rewards = expected;
+            }
         }
-        // The actor still loads from the same bytes; a plain actor checkpoint has no discriminator.
-        lfgp_policy::node::PolicyActor::from_safetensors(&bytes, 3).unwrap();
-        assert!(lfgp_policy::node::MainTaskReward::from_safetensors(&t.actor_safetensors().unwrap(), 2).unwrap().is_none());
-        assert!(lfgp_policy::node::MainTaskReward::from_safetensors(&bytes, 7).is_err());
     }
+
 
     #[test]
     fn method_names_round_trip() {

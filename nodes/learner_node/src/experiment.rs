@@ -23,7 +23,8 @@ use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, Task};
 use rand::{Rng as _, SeedableRng as _};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use lfgp_runtime::progress::Progress;
+use std::time::Instant;
 
 /// One evaluation's results, in the run's task order.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -40,6 +41,21 @@ pub struct EvalPoint {
     pub mean_return: Vec<f32>,
     /// Episodes per task.
     pub episodes_per_task: u32,
+}
+
+impl EvalPoint {
+    /// Success rate of task `name` (None when it was not evaluated).
+    pub fn success_of(&self, name: &str) -> Option<f32> {
+        self.tasks.iter().position(|t| t == name).map(|i| self.success_rate[i])
+    }
+
+    /// "last eval at 5000: reach 0.40" for progress lines.
+    pub fn summary(&self, main: &str) -> String {
+        match self.success_of(main) {
+            Some(rate) => format!("last eval at {}: {main} {rate:.2}", self.env_steps),
+            None => format!("last eval at {}", self.env_steps),
+        }
+    }
 }
 
 /// Receives each evaluation point: the actor's weights (safetensors) and where the run is.
@@ -71,25 +87,6 @@ pub fn reset_variant(main: Task) -> ResetVariant {
 }
 
 /// Writes a log line at most every `period`.
-struct Throttle {
-    last: Instant,
-    period: Duration,
-}
-
-impl Throttle {
-    fn new(period: Duration) -> Throttle {
-        Throttle { last: Instant::now(), period }
-    }
-    fn due(&mut self) -> bool {
-        if self.last.elapsed() >= self.period {
-            self.last = Instant::now();
-            true
-        } else {
-            false
-        }
-    }
-}
-
 /// The device named by the settings.
 pub fn device(s: &RunSettings) -> Result<Device> {
     let ordinal = match s.device.as_str() {
@@ -127,7 +124,9 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
     let mut episode = trainer.state().episodes;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed ^ 0x5eed_5c4e_d01e ^ episode);
     let mut noise = Noise::from_seed(s.seed.wrapping_add(1).wrapping_add(episode.wrapping_mul(0x9E37_79B9)));
-    let mut progress = Throttle::new(Duration::from_secs(10));
+    let mut progress = Progress::new(&format!("{} on {}", s.method.name(), s.main.name()), "env steps", s.total_env_steps);
+    progress.resume_at(trainer.state().env_steps);
+    let mut last_eval_line = String::new();
     let mut updates_at_checkpoint = trainer.updates();
     let mut stopped = false;
     let mut episode_obs = Vec::new();
@@ -181,21 +180,19 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
             obs = result.observation;
             let steps = trainer.state().env_steps;
             if s.eval_due(steps, last_eval) {
-                sink.evaluate(&trainer.actor_safetensors()?, steps, trainer.updates())?;
+                let point = sink.evaluate(&trainer.actor_safetensors()?, steps, trainer.updates())?;
+                last_eval_line = format!(", {}", point.summary(s.main.name()));
                 last_eval = steps;
                 evaluations += 1;
             }
-            if progress.due() {
-                let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            progress.set(steps, || {
                 let m = trainer.last_metrics();
-                log::info!(
-                    "env steps {steps}/{} ({:.0}/s), updates {}, episode {episode}{}",
-                    s.total_env_steps,
-                    rate,
+                format!(
+                    "updates {}, episode {episode}{}{last_eval_line}",
                     trainer.updates(),
                     m.map(|m| format!(", critic loss {:.3}, disc bce {:.3}, reward {:.2}", m.sac.critic_loss, m.disc_bce, m.reward_mean)).unwrap_or_default()
-                );
-            }
+                )
+            });
             if last || steps >= s.total_env_steps {
                 break;
             }

@@ -25,11 +25,12 @@ use lfgp_learner::trainer::OnlineTrainer;
 use lfgp_learner::transitions::{AssemblerConfig, Transition, TransitionAssembler};
 use lfgp_msgs::msg::{Command, EvalReport, Observation, PolicyCheckpoint};
 use lfgp_msgs::std_msgs::msg::Header;
+use lfgp_runtime::progress::Progress;
 use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// What the training thread sends to the DDS side.
 #[derive(Debug)]
@@ -320,9 +321,9 @@ fn train(
     publish(&trainer, &mut version)?;
     let mut published_at = trainer.updates();
     let mut saved_at = trainer.updates();
-    let mut progress = Instant::now();
-    let started = Instant::now();
-    let steps_at_start = trainer.state().env_steps;
+    let mut progress = Progress::new(&format!("{} on {}", s.method.name(), s.main.name()), "env steps", s.total_env_steps);
+    progress.resume_at(trainer.state().env_steps);
+    let mut last_eval_line = String::new();
     let save = |trainer: &mut OnlineTrainer, last_eval: u64| -> Result<()> {
         trainer.set_extra(serde_json::json!({ "last_eval": last_eval, "main_task": s.main.name(), "tasks": s.task_names() }));
         trainer.save(&s.out_dir).with_context(|| format!("cannot checkpoint into {}", s.out_dir.display()))
@@ -374,14 +375,11 @@ fn train(
         let done = steps >= s.total_env_steps && trainer.owed_updates() == 0;
         if at_eval_point(steps, last_eval) && trainer.owed_updates() == 0 && s.eval_due(steps, last_eval) {
             let point = sink.evaluate(&trainer.actor_safetensors()?, steps, trainer.updates())?;
+            last_eval_line = format!(", {}", point.summary(s.main.name()));
             let _ = out.send(Outgoing::Eval(point));
             last_eval = steps;
         }
-        if progress.elapsed() >= Duration::from_secs(10) {
-            progress = Instant::now();
-            let rate = (steps - steps_at_start) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            log::info!("env steps {steps}/{} ({rate:.0}/s), updates {} ({} owed), episodes {}", s.total_env_steps, trainer.updates(), trainer.owed_updates(), trainer.state().episodes);
-        }
+        progress.set(steps, || format!("updates {} ({} owed), episodes {}{last_eval_line}", trainer.updates(), trainer.owed_updates(), trainer.state().episodes));
         if done {
             finished = true;
             break;

@@ -51,6 +51,9 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("gamma", 0.99, "discount").range(0.0, 1.0),
         ParamSpec::double("initial_alpha", 0.01, "initial temperature of every task").range(1e-12, 1.0e6),
         ParamSpec::double("gp_lambda", 10.0, "gradient-penalty weight").range(0.0, 1.0e6),
+        ParamSpec::double("expert_final_proportion", 0.95, "share of each discriminator expert batch drawn from the final (success) transitions").range(0.0, 1.0),
+        ParamSpec::double("expert_sac_rate", 0.1, "initial share of expert rows in each SAC batch (it decays by 0.99999 per update)").range(0.0, 1.0),
+        ParamSpec::bool("normalize_obs", false, "normalise observations by the expert data's mean and spread before every network (not in the reference)"),
         ParamSpec::double("bc_lr", 1e-5, "BC learning rate (AdamW)").range(0.0, 10.0),
         ParamSpec::int("bc_patience", 100, "BC with early stopping: epochs without improvement").range(1.0, 1.0e9),
         ParamSpec::string("out_dir", "runs/experiment", "where checkpoints, eval.csv and the curves go"),
@@ -160,7 +163,9 @@ impl RunSettings {
             buffer_warmup: u("buffer_warmup"),
             updates_per_step: p.double("updates_per_step"),
             replay_capacity: u("replay_capacity") as usize,
-            final_proportion: lfgp_learner::replay::FINAL_SAMPLE_PROPORTION,
+            final_proportion: p.double("expert_final_proportion"),
+            expert_rate: p.double("expert_sac_rate"),
+            normalize_obs: p.bool("normalize_obs"),
             seed: u("seed"),
         };
         let total_env_steps = u("total_env_steps");

@@ -43,6 +43,8 @@ fn every_experiment_file_is_complete_and_valid() {
             assert_eq!((s.online.batch_size, s.online.buffer_warmup, s.exploration_steps, s.online.replay_capacity), (256, 25_000, 50_000, 4_000_000), "{}", file.display());
             assert_eq!((s.online.sizes.hidden, s.online.sizes.disc_hidden), (256, 256), "{}", file.display());
             assert_eq!(s.bc.lr, 1e-5, "{}", file.display());
+            // The reference's expert sampling, and raw observations.
+            assert_eq!((s.online.final_proportion, s.online.expert_rate, s.online.normalize_obs), (0.95, 0.1, false), "{}", file.display());
             assert_eq!(s.tasks.len(), if s.method.multitask() { lfgp_sim::tasks::task_list(s.main).len() } else { 1 });
         }
     }

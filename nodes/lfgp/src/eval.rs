@@ -112,7 +112,9 @@ fn load(path: &Path) -> Result<LoadedActor> {
     };
     let state = read_learner_state(learner_dir)?;
     let tensors = learner_dir.join(TENSORS_FILE);
-    let actor = PolicyActor::load(&tensors, state.sizes.tasks)?;
+    // A run checkpoint's actor file carries the observation normaliser the learner's tensors lack.
+    let run_actor = learner_dir.parent().map(|p| p.join(lfgp_learner::trainer::ACTOR_FILE)).filter(|p| p.is_file());
+    let actor = PolicyActor::load(run_actor.as_deref().unwrap_or(&tensors), state.sizes.tasks)?;
     let mut env_steps = state.counters.env_steps;
     let mut main_task = None;
     let trainer_json = learner_dir.parent().map(|p| p.join("trainer.json")).filter(|p| p.is_file());

@@ -137,6 +137,9 @@ fn a_short_run_exchanges_transitions_checkpoints_and_evaluations() {
         let (sim, policy) = actor(DOMAIN, "/a1", &["seed:=3"], 4);
         let mut learner = Some(learner);
         let start = Instant::now();
+        // An interval, not a fresh sleep per iteration: messages arriving faster than the period
+        // would otherwise win every select and the exit check would never run.
+        let mut poll = tokio::time::interval(Duration::from_millis(200));
         let log;
         loop {
             assert!(start.elapsed() < Duration::from_secs(300), "the short run did not finish in 300 s");
@@ -144,7 +147,7 @@ fn a_short_run_exchanges_transitions_checkpoints_and_evaluations() {
                 Some(Ok((m, _))) = c.next() => checkpoints.push(m),
                 Some(Ok((m, _))) = e.next() => evals.push(m),
                 Some(Ok((m, _))) = i.next() => intentions.push(m),
-                _ = tokio::time::sleep(Duration::from_millis(200)) => {
+                _ = poll.tick() => {
                     if learner.as_mut().unwrap().try_wait().unwrap().is_some() {
                         let until = Instant::now() + Duration::from_secs(1);
                         while let Ok(Some(Ok((m, _)))) = tokio::time::timeout_at(until.into(), e.next()).await { evals.push(m); }

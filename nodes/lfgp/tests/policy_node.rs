@@ -35,6 +35,9 @@ async fn watch(sim: &mut std::process::Child, checkpoint: Vec<u8>) -> Seen {
     let mut seen = Seen::default();
     let mut sent = false;
     let start = Instant::now();
+    // An interval, not a fresh sleep per iteration: messages arriving faster than the period
+    // would otherwise win every select and the exit check would never run.
+    let mut poll = tokio::time::interval(Duration::from_millis(200));
     loop {
         assert!(start.elapsed() < Duration::from_secs(120), "the loop did not finish two episodes in 120 s");
         tokio::select! {
@@ -50,7 +53,7 @@ async fn watch(sim: &mut std::process::Child, checkpoint: Vec<u8>) -> Seen {
                 seen.commands.entry(key).or_default().push(c);
             }
             Some(Ok((i, _))) = int_s.next() => seen.intentions.push(i),
-            _ = tokio::time::sleep(Duration::from_millis(200)) => {
+            _ = poll.tick() => {
                 if sim.try_wait().unwrap().is_some() {
                     // Let the last messages arrive.
                     let until = Instant::now() + Duration::from_millis(500);

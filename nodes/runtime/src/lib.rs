@@ -10,6 +10,7 @@
 //! - [`ParamSpec`] / [`Params`]: typed parameters with defaults, descriptions and allowed values,
 //!   rejected before the node starts when wrong, and served to `ros2 param`;
 //! - [`logging`]: ROS-style stderr lines and `/rosout`;
+//! - [`progress`]: a progress bar for long work on a terminal, throttled log lines elsewhere;
 //! - [`qos`]: the contract's QoS profile for every topic;
 //! - [`NodeClock`]: system time, or `/clock` (`rosgraph_msgs/Clock`) under `use_sim_time`;
 //! - [`shutdown_signal`]: SIGINT / SIGTERM for a clean stop.
@@ -34,6 +35,7 @@ pub mod logging;
 pub mod names;
 mod node;
 pub mod params;
+pub mod progress;
 pub mod qos;
 
 pub use args::{LogLevel, RosArgs};

@@ -58,7 +58,9 @@ impl log::Log for Logger {
         };
         if self.stderr {
             let line = format!("[{severity}] [{}.{:09}] [{name}]: {}\n", now.as_secs(), now.subsec_nanos(), record.args());
-            let _ = std::io::stderr().lock().write_all(line.as_bytes());
+            crate::progress::around_bar(|| {
+                let _ = std::io::stderr().lock().write_all(line.as_bytes());
+            });
         }
         if let (Some((handle, logger_name)), true) = (&*rosout, ours(record.target())) {
             let level = match record.level() {

@@ -1,0 +1,160 @@
+//! Progress of long work: an indicatif bar on a terminal, throttled log lines elsewhere.
+//!
+//! A training run, an expert collection or an evaluation takes minutes to hours. On a terminal
+//! the person watching gets a bar (position, rate, ETA and a message such as the last
+//! evaluation); the suite's log lines are printed above it (the logger suspends the bar while it
+//! writes), so nothing is lost. When stderr is not a terminal (a log file, CI, a launch child),
+//! a bar would only be noise, so the same facts come as one log line every `period` instead.
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal as _;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The bar the logger suspends while it writes (at most one at a time).
+static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);
+
+/// Runs `write` with the active bar (if any) cleared, so a log line does not tear it.
+pub(crate) fn around_bar(write: impl FnOnce()) {
+    let active = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    match active {
+        Some(bar) => bar.suspend(write),
+        None => write(),
+    }
+}
+
+/// One piece of long work with a known size (env steps, updates, episodes).
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    what: String,
+    total: u64,
+    position: u64,
+    message: String,
+    started: Instant,
+    start_position: u64,
+    last_line: Instant,
+    period: Duration,
+}
+
+impl Progress {
+    /// Progress over `total` units named `unit` (e.g. "env steps"); `what` names the work in
+    /// log lines. A bar is drawn only when stderr is a terminal.
+    pub fn new(what: &str, unit: &str, total: u64) -> Progress {
+        Progress::with_target(what, unit, total, std::io::stderr().is_terminal())
+    }
+
+    fn with_target(what: &str, unit: &str, total: u64, draw: bool) -> Progress {
+        let bar = draw.then(|| {
+            let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr_with_hz(4));
+            let template = format!("{{spinner}} {what} [{{elapsed_precise}}] {{wide_bar}} {{human_pos}}/{{human_len}} {unit} ({{per_sec}}, ETA {{eta}}) {{msg}}");
+            bar.set_style(ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
+            bar.enable_steady_tick(Duration::from_millis(250));
+            *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(bar.clone());
+            bar
+        });
+        let now = Instant::now();
+        Progress { bar, what: what.to_string(), total, position: 0, message: String::new(), started: now, start_position: 0, last_line: now, period: Duration::from_secs(10) }
+    }
+
+    /// Sets the time between log lines when no bar is drawn (default 10 s).
+    pub fn log_every(mut self, period: Duration) -> Progress {
+        self.period = period;
+        self
+    }
+
+    /// Starts counting at `position` (a resumed run), so rates cover this process's work only.
+    pub fn resume_at(&mut self, position: u64) {
+        self.position = position;
+        self.start_position = position;
+        if let Some(bar) = &self.bar {
+            bar.set_position(position);
+            bar.reset_eta();
+        }
+    }
+
+    /// Whether a bar is drawn (else log lines are written).
+    pub fn draws_bar(&self) -> bool {
+        self.bar.is_some()
+    }
+
+    /// Moves to `position` and sets the message (e.g. "updates 1200, last eval 0.40"). Without a
+    /// bar, writes a log line when the period has passed.
+    pub fn set(&mut self, position: u64, message: impl FnOnce() -> String) {
+        self.position = position;
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(position);
+                // Formatting the message at every step would cost more than the step: redraws
+                // happen at 4 Hz, so the message is refreshed at most that often.
+                if self.last_line.elapsed() >= Duration::from_millis(250) {
+                    self.last_line = Instant::now();
+                    self.message = message();
+                    bar.set_message(self.message.clone());
+                }
+            }
+            None => {
+                if self.last_line.elapsed() >= self.period {
+                    self.last_line = Instant::now();
+                    self.message = message();
+                    log::info!("{}", self.line());
+                }
+            }
+        }
+    }
+
+    /// The log line for the current state: "<what> 1200/30000 <unit>s (150/s), <message>".
+    pub fn line(&self) -> String {
+        let seconds = self.started.elapsed().as_secs_f64().max(1e-9);
+        let rate = (self.position.saturating_sub(self.start_position)) as f64 / seconds;
+        let message = if self.message.is_empty() { String::new() } else { format!(", {}", self.message) };
+        format!("{} {}/{} ({rate:.0}/s){message}", self.what, self.position, self.total)
+    }
+
+    /// Ends the bar (left on screen with its last message).
+    pub fn finish(&mut self) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish();
+            // Bars do not nest (one run, one bar), so the finished bar is the active one.
+            *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn without_a_terminal_the_line_reports_position_rate_and_message() {
+        let mut p = Progress::with_target("env steps", "steps", 100, false).log_every(Duration::from_secs(3600));
+        assert!(!p.draws_bar());
+        p.resume_at(10);
+        p.set(40, || "updates 30".into());
+        // The period has not passed: the message is not formatted yet.
+        assert_eq!(p.line().split(" (").next(), Some("env steps 40/100"));
+        assert!(!p.line().contains("updates"));
+        p.period = Duration::ZERO;
+        p.set(50, || "updates 40".into());
+        assert!(p.line().starts_with("env steps 50/100 ("));
+        assert!(p.line().ends_with("/s), updates 40"), "{}", p.line());
+    }
+
+    #[test]
+    fn a_finished_bar_is_no_longer_suspended_by_the_logger() {
+        let mut p = Progress::with_target("updates", "updates", 10, true);
+        assert!(p.draws_bar());
+        assert!(ACTIVE.lock().unwrap().is_some());
+        p.set(5, || "half".into());
+        p.finish();
+        assert!(ACTIVE.lock().unwrap().is_none());
+        let mut wrote = false;
+        around_bar(|| wrote = true);
+        assert!(wrote);
+    }
+}
