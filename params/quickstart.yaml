@@ -39,8 +39,8 @@ launch:
     eval_episode_steps: 90
     eval_threads: 2
     episode_steps: 90          # short episodes: more resets, more varied starts in a short run
-    expert_pairs_per_task: 200
-    expert_extra_final_pairs: 50
+    expert_pairs_per_task: 800     # the paper's 800 + 200 per task: with 200 + 50 LfGP plateaued at 0.55-0.7
+    expert_extra_final_pairs: 200
     bc_lr: 3.0e-4
     publish_every_updates: 500
     checkpoint_every_updates: 5000
