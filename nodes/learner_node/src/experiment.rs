@@ -18,12 +18,12 @@ use lfgp_learner::transitions::Transition;
 use lfgp_policy::node::PolicyActor;
 use lfgp_policy::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decision_step};
 use lfgp_policy::{ActorCritic, ActorCriticConfig, DacNets, DacNetsConfig, MultitaskActorCritic, Noise};
+use lfgp_runtime::progress::Progress;
 use lfgp_sim::tasks::task_list;
 use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, Task};
 use rand::{Rng as _, SeedableRng as _};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use lfgp_runtime::progress::Progress;
 use std::time::Instant;
 
 /// One evaluation's results, in the run's task order.
@@ -86,7 +86,6 @@ pub fn reset_variant(main: Task) -> ResetVariant {
     if main == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
 }
 
-/// Writes a log line at most every `period`.
 /// The device named by the settings.
 pub fn device(s: &RunSettings) -> Result<Device> {
     let ordinal = match s.device.as_str() {
