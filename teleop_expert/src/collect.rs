@@ -173,6 +173,31 @@ pub struct CollectionSummary {
     pub seconds: f64,
 }
 
+/// A collection's progress: a bar of pairs collected on a terminal, a log line every 2 s
+/// elsewhere (episodes, kept, steps and the per-task counts).
+pub(crate) struct CollectionProgress {
+    progress: lfgp_runtime::progress::Progress,
+    how: &'static str,
+}
+
+impl CollectionProgress {
+    /// `how` ends the log line's step count, e.g. " over DDS".
+    pub(crate) fn new(guide: &crate::guide::Guide, how: &'static str) -> CollectionProgress {
+        let (_, total) = guide.completion();
+        let progress = lfgp_runtime::progress::Progress::new("expert collection", "pairs", total).log_every(std::time::Duration::from_secs(2));
+        CollectionProgress { progress, how }
+    }
+
+    pub(crate) fn update(&mut self, guide: &crate::guide::Guide) {
+        let (done, _) = guide.completion();
+        let how = self.how;
+        self.progress.set(done, || {
+            let p = guide.progress();
+            format!("{} episodes ({} kept), {} steps{how}: {}", p.episodes, p.kept, p.steps, guide.counts())
+        });
+    }
+}
+
 /// Runs a collection with the simulator in process and a demonstrator; writes the bag.
 pub fn collect(c: &Collection, demonstrator: &mut dyn crate::guide::Demonstrator) -> anyhow::Result<CollectionSummary> {
     collect_with(c, WriterOptions::default(), demonstrator)
@@ -188,17 +213,12 @@ pub fn collect_with(c: &Collection, options: WriterOptions, demonstrator: &mut d
     let mut sink = BagSink::create_with(&c.out, c.main, guide_tasks.clone(), tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
     let mut guide = Guide::new(c.main, guide_tasks.clone(), c.protocol.clone(), c.seed);
     let start = std::time::Instant::now();
-    let mut last_report = std::time::Instant::now();
     {
         let stopped = || c.stop.load(std::sync::atomic::Ordering::Relaxed);
+        let mut progress = CollectionProgress::new(&guide, "");
         while !guide.done() && guide.progress().episodes < c.max_episodes && !demonstrator.stop_requested() && !stopped() {
             guide.run_episode(&mut env, demonstrator, &mut sink)?;
-            if last_report.elapsed().as_secs_f64() > 2.0 {
-                last_report = std::time::Instant::now();
-                let p = guide.progress();
-                let pairs: Vec<String> = guide_tasks.iter().zip(&p.pairs).map(|(t, (r, e))| format!("{} {r}+{e}", t.name())).collect();
-                log::info!("{} episodes ({} kept), {} steps: {}", p.episodes, p.kept, p.steps, pairs.join(", "));
-            }
+            progress.update(&guide);
         }
     }
     if c.stop.load(std::sync::atomic::Ordering::Relaxed) {

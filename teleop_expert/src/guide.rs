@@ -220,6 +220,24 @@ impl Guide {
         }
     }
 
+    /// Pairs collected and pairs wanted over all tasks (each task's count capped at its target),
+    /// the measure of a progress bar.
+    pub fn completion(&self) -> (u64, u64) {
+        let pairs = &self.progress.pairs;
+        let (done, per_task) = match self.protocol {
+            Protocol::Reference { regular_pairs, extra_final_pairs } => {
+                (pairs.iter().map(|(r, e)| r.min(&regular_pairs) + e.min(&extra_final_pairs)).sum::<usize>(), regular_pairs + extra_final_pairs)
+            }
+            Protocol::FreePlay { pairs_per_task, .. } => (pairs.iter().map(|(r, _)| *r.min(&pairs_per_task)).sum(), pairs_per_task),
+        };
+        (done as u64, (per_task * pairs.len()) as u64)
+    }
+
+    /// One line of per-task counts, e.g. "reach 120+30, lift 98+25".
+    pub fn counts(&self) -> String {
+        self.tasks.iter().zip(&self.progress.pairs).map(|(t, (r, e))| format!("{} {r}+{e}", t.name())).collect::<Vec<_>>().join(", ")
+    }
+
     fn uniform(&self) -> Vec<f32> {
         vec![1.0 / self.tasks.len() as f32; self.tasks.len()]
     }
@@ -358,5 +376,28 @@ impl Guide {
         }
         self.progress.kept += 1;
         sink.episode(seed, variant, &intentions, &transitions)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn completion_counts_each_task_up_to_its_target() {
+        let tasks = vec![Task::Reach, Task::Lift];
+        let mut guide = Guide::new(Task::Reach, tasks.clone(), Protocol::Reference { regular_pairs: 10, extra_final_pairs: 2 }, 0);
+        assert_eq!(guide.completion(), (0, 24));
+        // Reach over its regular target (extra pairs keep coming as whole episodes), lift short.
+        guide.progress.pairs = vec![(13, 1), (4, 0)];
+        assert_eq!(guide.completion(), (10 + 1 + 4, 24));
+        assert_eq!(guide.counts(), "reach 13+1, lift 4+0");
+        guide.progress.pairs = vec![(10, 2), (10, 2)];
+        assert!(guide.done());
+        assert_eq!(guide.completion(), (24, 24));
+
+        let mut free = Guide::new(Task::Reach, tasks, Protocol::FreePlay { pairs_per_task: 5, episode_steps: 360 }, 0);
+        free.progress.pairs = vec![(7, 0), (3, 0)];
+        assert_eq!(free.completion(), (5 + 3, 10));
     }
 }

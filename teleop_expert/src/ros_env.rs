@@ -478,9 +478,9 @@ pub fn collect_live(c: &Collection, options: WriterOptions, ros_args: RosArgs, l
     let (mut env, mut sink) = start_live_collection(c, options, ros_args, live, &guide_tasks)?;
     let mut guide = Guide::new(c.main, guide_tasks.clone(), c.protocol.clone(), c.seed);
     let start = Instant::now();
-    let mut last_report = Instant::now();
     let stopped = || c.stop.load(Ordering::Relaxed);
     let mut failure = None;
+    let mut progress = crate::collect::CollectionProgress::new(&guide, " over DDS");
     while !guide.done() && guide.progress().episodes < c.max_episodes && !demonstrator.stop_requested() && !stopped() {
         if let Err(e) = guide.run_episode(&mut env, demonstrator, &mut sink) {
             // Finish the bag with what was kept, then report the error (unless a signal caused it).
@@ -489,13 +489,9 @@ pub fn collect_live(c: &Collection, options: WriterOptions, ros_args: RosArgs, l
             }
             break;
         }
-        if last_report.elapsed().as_secs_f64() > 2.0 {
-            last_report = Instant::now();
-            let p = guide.progress();
-            let pairs: Vec<String> = guide_tasks.iter().zip(&p.pairs).map(|(t, (r, e))| format!("{} {r}+{e}", t.name())).collect();
-            log::info!("{} episodes ({} kept), {} steps over DDS: {}", p.episodes, p.kept, p.steps, pairs.join(", "));
-        }
+        progress.update(&guide);
     }
+    drop(progress);
     if stopped() {
         log::info!("stopping early on request; finishing the bag");
     }

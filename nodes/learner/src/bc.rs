@@ -238,17 +238,20 @@ impl<N: ActorCritic> BcLearner<N> {
         self.step(&batches)
     }
 
-    /// Runs updates up to `config.total_updates`, calling `on_eval(updates, net)` after every
-    /// `config.eval_every` updates (the cadence of LfGP and DAC). Returns the last loss.
+    /// Runs updates up to `config.total_updates`, calling `on_update(updates, loss)` after each
+    /// (a progress bar's hook) and `on_eval(updates, net)` after every `config.eval_every`
+    /// updates (the cadence of LfGP and DAC). Returns the last loss.
     pub fn train<R: Rng + ?Sized>(
         &mut self,
         experts: &ExpertBuffers,
         rng: &mut R,
+        mut on_update: impl FnMut(u64, f64),
         mut on_eval: impl FnMut(u64, &N) -> Result<()>,
     ) -> Result<f64> {
         let mut loss = f64::NAN;
         while self.updates < self.config.total_updates {
             loss = self.update(experts, rng)?;
+            on_update(self.updates, loss);
             if self.config.eval_every > 0 && self.updates % self.config.eval_every == 0 {
                 on_eval(self.updates, &self.net)?;
             }
@@ -290,14 +293,15 @@ impl<N: ActorCritic> BcLearner<N> {
         Ok(total)
     }
 
-    /// BC with early stopping (see the module docs). The split and the epoch order come from
-    /// `rng`. Each epoch has ⌈(largest training split)/batch⌉ updates; every task's batches run
+    /// BC with early stopping (see the module docs), calling `on_epoch(epoch, validation_loss)`
+    /// after each epoch. The split and the epoch order come from `rng`. Each epoch has ⌈(largest training split)/batch⌉ updates; every task's batches run
     /// through fresh shuffles of its training split (smaller splits wrap around).
     pub fn train_early_stopping<R: Rng + ?Sized>(
         &mut self,
         experts: &ExpertBuffers,
         params: EarlyStopping,
         rng: &mut R,
+        mut on_epoch: impl FnMut(usize, f64),
     ) -> Result<EarlyStoppingReport> {
         self.check_tasks(experts)?;
         if !(params.train_fraction > 0.0 && params.train_fraction < 1.0) || params.max_epochs == 0 {
@@ -358,6 +362,7 @@ impl<N: ActorCritic> BcLearner<N> {
             }
             let loss = self.dataset_loss(experts, &validation)?;
             losses.push(loss);
+            on_epoch(epoch, loss);
             if loss < best.0 {
                 best = (loss, epoch, snapshot(&vars)?);
             } else if epoch - best.1 >= params.patience {

@@ -229,14 +229,26 @@ fn bc_actor<N: ActorCritic>(net: &N) -> Result<Vec<u8>> {
 }
 
 /// Trains `bc` for its configured updates, handing the actor to `sink` at every evaluation
-/// point (BC has no env steps: its curves are drawn against updates, the LfGP cadence).
-fn train_bc<N: ActorCritic>(bc: &mut BcLearner<N>, experts: &ExpertBuffers, rng: &mut rand_chacha::ChaCha8Rng, sink: &mut dyn EvalSink, evaluations: &mut u64) -> Result<()> {
+/// point (BC has no env steps: its curves are drawn against updates, the LfGP cadence), with a
+/// progress bar of updates.
+fn train_bc<N: ActorCritic>(bc: &mut BcLearner<N>, s: &RunSettings, experts: &ExpertBuffers, rng: &mut rand_chacha::ChaCha8Rng, sink: &mut dyn EvalSink, evaluations: &mut u64) -> Result<()> {
     let as_learner_error = |e: anyhow::Error| lfgp_learner::LearnerError::Config(format!("{e:#}"));
-    bc.train(experts, rng, |u, net| {
-        *evaluations += 1;
-        let actor = bc_actor(net).map_err(as_learner_error)?;
-        sink.evaluate(&actor, u, u).map(|_| ()).map_err(as_learner_error)
-    })?;
+    let mut progress = Progress::new(&format!("{} on {}", s.method.name(), s.main.name()), "updates", s.bc.total_updates);
+    let last_eval = std::cell::RefCell::new(String::new());
+    let main = s.main.name();
+    bc.train(
+        experts,
+        rng,
+        |u, loss| progress.set(u, || format!("loss {loss:.4}{}", last_eval.borrow())),
+        |u, net| {
+            *evaluations += 1;
+            let actor = bc_actor(net).map_err(as_learner_error)?;
+            let point = sink.evaluate(&actor, u, u).map_err(as_learner_error)?;
+            *last_eval.borrow_mut() = format!(", {}", point.summary(main));
+            Ok(())
+        },
+    )?;
+    progress.finish();
     Ok(())
 }
 
@@ -256,7 +268,7 @@ pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) 
             let cfg = ActorCriticConfig { hidden: s.online.sizes.hidden, tasks: s.tasks.len(), ..ActorCriticConfig::default() };
             let net = MultitaskActorCritic::new(cfg, &mut rng, DType::F32, &device)?;
             let mut bc = BcLearner::new(net, s.bc)?;
-            train_bc(&mut bc, &experts, &mut rng, sink, &mut evaluations)?;
+            train_bc(&mut bc, s, &experts, &mut rng, sink, &mut evaluations)?;
             updates = bc.updates();
             actor = bc_actor(bc.net())?;
         }
@@ -266,12 +278,24 @@ pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) 
             let mut bc = BcLearner::new(net, s.bc)?;
             if s.method == Method::BcEarlyStop {
                 let params = EarlyStopping { patience: s.bc_patience, ..EarlyStopping::default() };
-                let report = bc.train_early_stopping(&experts, params, &mut rng)?;
+                // The bar's end is where patience runs out if nothing improves: it moves on with
+                // every new best epoch.
+                let horizon = |best_epoch: usize| (best_epoch + params.patience + 1).min(params.max_epochs) as u64;
+                let mut progress = Progress::new(&format!("{} on {}", s.method.name(), s.main.name()), "epochs", horizon(0));
+                let mut best = (f64::INFINITY, 0);
+                let report = bc.train_early_stopping(&experts, params, &mut rng, |epoch, loss| {
+                    if loss < best.0 {
+                        best = (loss, epoch);
+                        progress.set_total(horizon(epoch));
+                    }
+                    progress.set(epoch as u64 + 1, || format!("validation loss {loss:.5}, best {:.5} at epoch {}", best.0, best.1));
+                })?;
+                progress.finish();
                 log::info!("BC stopped after {} epochs (best epoch {}, validation loss {:.5})", report.validation_losses.len(), report.best_epoch, report.best_validation_loss);
                 sink.evaluate(&bc_actor(bc.net())?, bc.updates(), bc.updates())?;
                 evaluations += 1;
             } else {
-                train_bc(&mut bc, &experts, &mut rng, sink, &mut evaluations)?;
+                train_bc(&mut bc, s, &experts, &mut rng, sink, &mut evaluations)?;
             }
             updates = bc.updates();
             actor = bc_actor(bc.net())?;

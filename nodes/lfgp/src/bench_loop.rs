@@ -2,6 +2,9 @@
 //! process, on its own thread and DDS participant) and the policy node (this thread, another
 //! participant) run in lockstep in a namespace of their own; the figure is control steps per
 //! second between the policy's first and last command, episode resets included.
+//!
+//! The whole actor is pinned to one CPU by default, as `lfgp launch` runs its actors (see
+//! `lfgp_runtime::affinity` for why); `--no-pin` measures it spread over every CPU.
 
 use anyhow::{Context as _, Result, anyhow};
 use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode};
@@ -19,6 +22,12 @@ pub struct LoopArgs {
     /// Hidden units of the policy network.
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u64).range(1..=65_536))]
     hidden: u64,
+    /// The CPU to pin the actor to (default: the last one this process may use).
+    #[arg(long, conflicts_with = "no_pin")]
+    cpu: Option<usize>,
+    /// Do not pin: let the scheduler spread the actor's threads over every CPU.
+    #[arg(long)]
+    no_pin: bool,
 }
 
 fn node_args(ns: &str, params: &[String]) -> Result<RosArgs> {
@@ -32,6 +41,20 @@ fn node_args(ns: &str, params: &[String]) -> Result<RosArgs> {
 
 /// Entry point of the subcommand.
 pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
+    // Before any thread starts: the simulator's and both DDS participants' threads inherit it.
+    let pinned = if args.no_pin {
+        None
+    } else {
+        let allowed = lfgp_runtime::affinity::allowed_cpus().context("cannot read this process's CPU affinity")?;
+        let cpu = match args.cpu {
+            Some(cpu) if !allowed.contains(&cpu) => return Err(anyhow!("--cpu {cpu}: this process may only run on CPUs {allowed:?}")),
+            Some(cpu) => cpu,
+            None => *allowed.last().ok_or_else(|| anyhow!("this process may run on no CPU"))?,
+        };
+        lfgp_runtime::affinity::pin_current_thread(cpu).with_context(|| format!("cannot pin to CPU {cpu}"))?;
+        Some(cpu)
+    };
+    let pinned_text = pinned.map(|c| c.to_string()).unwrap_or_else(|| "none".into());
     let ns = format!("/lfgp_bench_loop_{}", std::process::id());
     let steps = args.episodes * lfgp_policy::schedulers::EPISODE_STEPS as u64;
     // One more episode than timed, so the simulator is still waiting when the policy stops.
@@ -53,9 +76,17 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
     let rate = (stats.commands.saturating_sub(1)) as f64 / seconds;
     let compute_us = stats.compute.as_secs_f64() * 1e6 / stats.commands.max(1) as f64;
     eprintln!(
-        "{} steps in {seconds:.3} s over DDS ({} commands re-sent, {} intentions), hidden {}, mode {}; the policy computed for {compute_us:.0} µs per step",
-        stats.commands, stats.resent, stats.intentions, args.hidden, args.mode
+        "{} steps in {seconds:.3} s over DDS ({} commands re-sent, {} intentions), hidden {}, mode {}, {}; the policy computed for {compute_us:.0} µs per step",
+        stats.commands,
+        stats.resent,
+        stats.intentions,
+        args.hidden,
+        args.mode,
+        pinned.map(|c| format!("pinned to CPU {c}")).unwrap_or_else(|| "not pinned".into())
     );
-    println!("loop steps_per_s={rate:.0} steps={} episodes={} mode={} hidden={} policy_us={compute_us:.0}", stats.commands, args.episodes, args.mode, args.hidden);
+    println!(
+        "loop steps_per_s={rate:.0} steps={} episodes={} mode={} hidden={} policy_us={compute_us:.0} pinned_cpu={pinned_text}",
+        stats.commands, args.episodes, args.mode, args.hidden
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -7,7 +7,8 @@
 //!   acting policy and the learner together, the reference's synchronous schedule (exactly
 //!   `updates_per_step` updates per env step) — fastest on one machine, and deterministic;
 //! - `mode: processes`: `actors` simulator + policy node pairs (namespaces `/actor_1`, …) and one
-//!   learner node as separate processes talking over DDS, as they would across machines.
+//!   learner node as separate processes talking over DDS, as they would across machines; each
+//!   actor's two processes share one CPU (`pin_actors`, see `lfgp_runtime::affinity`).
 //! Expert data come from `expert_bags`, or are collected first with the scripted experts.
 //! Results (eval.csv, learning curves, table, checkpoints, actor) go to `out_dir`.
 
@@ -41,6 +42,7 @@ pub fn launch_specs() -> Vec<ParamSpec> {
         ParamSpec::string("mode", "in_process", "in_process: one process, synchronous; processes: separate nodes over DDS").choices(&["in_process", "processes"]),
         ParamSpec::int("actors", 1, "processes mode: simulator + policy node pairs").range(1.0, 64.0),
         ParamSpec::string_array("methods", &[], "in_process mode: train these methods one after the other on the same expert data, each into out_dir/<method>, and draw out_dir/comparison.png (empty: the learner's method into out_dir)"),
+        ParamSpec::bool("pin_actors", true, "processes mode: run each actor's simulator and policy node on one CPU (actor k on the k-th CPU of this process's mask, round robin); a lockstep actor hands off between its threads every step, which is much cheaper on one CPU"),
         ParamSpec::double("timeout_s", 0.0, "processes mode: stop everything after this long (0: when the learner finishes)").range(0.0, 1.0e9),
     ]
 }
@@ -197,13 +199,8 @@ fn terminate(child: &Child) {
     // SIGTERM lets every node finish cleanly (the learner checkpoints).
     // SAFETY: kill(2) on a child's pid has no memory-safety preconditions.
     unsafe {
-        libc_kill(child.id() as i32, 15);
+        libc::kill(child.id() as i32, libc::SIGTERM);
     }
-}
-
-unsafe extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
 }
 
 fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &RosArgs) -> Result<ExitCode> {
@@ -227,18 +224,26 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
         })
         .flat_map(|o| ["-p".to_string(), o])
         .collect();
+    let cpus = if launch.bool("pin_actors") { lfgp_runtime::affinity::allowed_cpus().context("cannot read this process's CPU affinity")? } else { Vec::new() };
     let mut children = Children(Vec::new());
-    let spawn = |what: &str, ns: &str, extra: &[String]| -> Result<Child> {
+    let spawn = |what: &str, ns: &str, extra: &[String], cpu: Option<usize>| -> Result<Child> {
         let mut cmd = std::process::Command::new(&exe);
         cmd.arg(what).args(["--ros-args", "-r", &format!("__ns:={ns}"), "--params-file", &file]).args(&overrides).args(extra);
+        if let Some(cpu) = cpu {
+            lfgp_runtime::affinity::pin_command(&mut cmd, cpu);
+        }
         cmd.spawn().with_context(|| format!("cannot start lfgp {what} in {ns}"))
     };
     let variant = if s.main == lfgp_sim::Task::UnstackStack { "unstack_stack" } else { "" };
     for (i, ns) in namespaces.iter().enumerate() {
+        let cpu = (!cpus.is_empty()).then(|| cpus[i % cpus.len()]);
+        if let Some(cpu) = cpu {
+            log::info!("actor {ns} (simulator and policy node) pinned to CPU {cpu}");
+        }
         let seed = s.seed.wrapping_mul(1000).wrapping_add(i as u64 * 100_000);
         let sim_params = [format!("main_task:={}", s.main.name()), format!("variant:={variant}"), format!("seed:={seed}")];
         let sim_args: Vec<String> = sim_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
-        children.0.push((format!("sim {ns}"), spawn("sim", ns, &sim_args)?));
+        children.0.push((format!("sim {ns}"), spawn("sim", ns, &sim_args, cpu)?));
         let scheduler = if s.method == lfgp_learner::trainer::Method::Lfgp { s.scheduler.name() } else { "fixed" };
         let exploration = s.exploration_steps / actors as u64;
         let policy_params = [
@@ -250,11 +255,11 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
             "mode:=train".to_string(),
         ];
         let policy_args: Vec<String> = policy_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
-        children.0.push((format!("policy {ns}"), spawn("policy", ns, &policy_args)?));
+        children.0.push((format!("policy {ns}"), spawn("policy", ns, &policy_args, cpu)?));
     }
     let learner_params = [format!("actors:=[{}]", namespaces.join(",")), format!("expert_bags:={bag_list}"), format!("out_dir:={}", s.out_dir.display())];
     let learner_args: Vec<String> = learner_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
-    let mut learner = spawn("learn", "/lfgp", &learner_args)?;
+    let mut learner = spawn("learn", "/lfgp", &learner_args, None)?;
     let timeout = launch.double("timeout_s");
     let status = loop {
         if let Some(status) = learner.try_wait()? {

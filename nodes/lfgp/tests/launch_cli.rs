@@ -62,6 +62,10 @@ fn an_experiment_runs_as_separate_processes_with_two_actors() {
     assert!(output.status.success(), "{stdout}\n{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
     assert!(last.contains("mode=processes") && last.contains("actors=2") && last.contains("learner_ok=true"), "{last}");
+    // Each actor's simulator and policy node share a CPU (pin_actors defaults to true).
+    for actor in ["/actor_1", "/actor_2"] {
+        assert!(stderr.contains(&format!("actor {actor} (simulator and policy node) pinned to CPU")), "{stderr}");
+    }
     let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 4 * 5, "{csv}");
     let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint/trainer.json")).unwrap()).unwrap();

@@ -13,7 +13,8 @@
 //! - [`progress`]: a progress bar for long work on a terminal, throttled log lines elsewhere;
 //! - [`qos`]: the contract's QoS profile for every topic;
 //! - [`NodeClock`]: system time, or `/clock` (`rosgraph_msgs/Clock`) under `use_sim_time`;
-//! - [`shutdown_signal`]: SIGINT / SIGTERM for a clean stop.
+//! - [`shutdown_signal`]: SIGINT / SIGTERM for a clean stop;
+//! - [`affinity`]: pinning an actor's threads and processes to one CPU.
 //!
 //! ```no_run
 //! # async fn run() -> Result<(), lfgp_runtime::Error> {
@@ -28,6 +29,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod affinity;
 pub mod args;
 pub mod clock;
 mod error;

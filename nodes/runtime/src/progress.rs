@@ -72,6 +72,15 @@ impl Progress {
         }
     }
 
+    /// Changes the size of the work (e.g. an early-stopping horizon that moves with each
+    /// improvement).
+    pub fn set_total(&mut self, total: u64) {
+        self.total = total;
+        if let Some(bar) = &self.bar {
+            bar.set_length(total);
+        }
+    }
+
     /// Whether a bar is drawn (else log lines are written).
     pub fn draws_bar(&self) -> bool {
         self.bar.is_some()
@@ -143,6 +152,8 @@ mod tests {
         p.set(50, || "updates 40".into());
         assert!(p.line().starts_with("env steps 50/100 ("));
         assert!(p.line().ends_with("/s), updates 40"), "{}", p.line());
+        p.set_total(200);
+        assert!(p.line().starts_with("env steps 50/200 ("), "{}", p.line());
     }
 
     #[test]

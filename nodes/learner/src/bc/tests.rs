@@ -202,7 +202,7 @@ fn single_task_bc_trains_the_dac_policy() {
     let mut evals = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     learner
-        .train(&data, &mut rng, |updates, _net| {
+        .train(&data, &mut rng, |_, _| {}, |updates, _net| {
             evals.push(updates);
             Ok(())
         })
@@ -234,6 +234,7 @@ fn early_stopping_stops_after_patience_epochs_without_improvement() {
                 ..Default::default()
             },
             &mut rng,
+            |_, _| {},
         )
         .unwrap();
     assert!(report.stopped_early);
@@ -264,10 +265,13 @@ fn early_stopping_keeps_the_best_epoch_weights() {
         max_epochs: 400,
         ..Default::default()
     };
+    let mut epochs = Vec::new();
     let report = learner
-        .train_early_stopping(&data, params, &mut rng)
+        .train_early_stopping(&data, params, &mut rng, |epoch, loss| epochs.push((epoch, loss)))
         .unwrap();
     let losses = &report.validation_losses;
+    let expected: Vec<(usize, f64)> = losses.iter().copied().enumerate().collect();
+    assert_eq!(epochs, expected, "on_epoch sees every epoch's validation loss");
     assert!(
         report.best_validation_loss < losses[0],
         "training improved validation: {losses:?}"
@@ -314,6 +318,7 @@ fn early_stopping_refuses_data_too_small_to_split() {
             &data,
             EarlyStopping::default(),
             &mut ChaCha8Rng::seed_from_u64(1),
+            |_, _| {},
         )
         .unwrap_err();
     assert!(err.to_string().contains("too few"), "{err}");
