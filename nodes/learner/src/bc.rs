@@ -294,8 +294,9 @@ impl<N: ActorCritic> BcLearner<N> {
     }
 
     /// BC with early stopping (see the module docs), calling `on_epoch(epoch, validation_loss)`
-    /// after each epoch. The split and the epoch order come from `rng`. Each epoch has ⌈(largest training split)/batch⌉ updates; every task's batches run
-    /// through fresh shuffles of its training split (smaller splits wrap around).
+    /// after each epoch. The split and the epoch order come from `rng`. Each epoch has
+    /// ⌈(largest training split)/batch⌉ updates; every task's batches run through fresh
+    /// shuffles of its training split (smaller splits wrap around).
     pub fn train_early_stopping<R: Rng + ?Sized>(
         &mut self,
         experts: &ExpertBuffers,
