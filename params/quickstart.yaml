@@ -19,7 +19,8 @@ launch:
     hidden: 64
     disc_hidden: 64
     batch_size: 64
-    total_env_steps: 50000
+    total_env_steps: 70000     # reach head on 100-episode re-evaluations: 0.6-0.8 at 50k, 0.6-0.86 at 70k
+    bc_updates: 20000          # multitask BC is at 0.75-0.95 from 5k updates on
     buffer_warmup: 2000
     exploration_steps: 2000
     updates_per_step: 1.0
@@ -34,8 +35,8 @@ launch:
     gamma: 0.95                # short horizon: reach needs about 20 steps, and Q stays in tens
     normalize_obs: true        # expert mean and spread: positions of a few cm become visible
     initial_alpha: 0.01
-    eval_every_steps: 5000
-    eval_episodes: 20
+    eval_every_steps: 10000
+    eval_episodes: 50          # the reference's 50: with 20, actors of about 0.75 scored 0.45-0.90
     eval_episode_steps: 90
     eval_threads: 2
     episode_steps: 90          # short episodes: more resets, more varied starts in a short run

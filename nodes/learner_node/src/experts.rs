@@ -53,7 +53,7 @@ pub fn expert_bags(s: &RunSettings, stop: &Arc<AtomicBool>) -> Result<Vec<PathBu
         s.expert_extra_final_pairs,
         dir.display()
     );
-    let summary = collect(&collection, &mut ScriptedDemonstrator::new(0.0, collection.seed))?;
+    let summary = collect(&collection, &mut ScriptedDemonstrator::new(s.expert_noise, collection.seed))?;
     log::info!("collected {} episodes ({} kept) in {:.1} s", summary.progress.episodes, summary.progress.kept, summary.seconds);
     Ok(vec![dir])
 }

@@ -32,6 +32,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("updates_per_step", 1.0, "updates owed per env step after the warm-up (update-to-data ratio)").range(0.0, 1000.0),
         ParamSpec::int("replay_capacity", 4_000_000, "replay buffer capacity in transitions (no overwrite)").range(1.0, 4.0e9),
         ParamSpec::int("total_env_steps", 2_000_000, "env steps of the whole run (2M; 4M for insert); BC: updates").range(1.0, 9.0e15),
+        ParamSpec::int("bc_updates", 0, "BC methods: updates of the run; 0: total_env_steps (so one file can give LfGP and BC different lengths)").range(0.0, 9.0e15),
         ParamSpec::int("episode_steps", 360, "control steps per training episode").range(1.0, 1.0e6),
         ParamSpec::int("eval_every_steps", 100_000, "env steps (BC: updates) between evaluations; 0 = only at the end").range(0.0, 9.0e15),
         ParamSpec::int("eval_episodes", 50, "deterministic evaluation episodes per task").range(0.0, 1.0e6),
@@ -51,6 +52,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("gamma", 0.99, "discount").range(0.0, 1.0),
         ParamSpec::double("initial_alpha", 0.01, "initial temperature of every task").range(1e-12, 1.0e6),
         ParamSpec::double("gp_lambda", 10.0, "gradient-penalty weight").range(0.0, 1.0e6),
+        ParamSpec::double("expert_noise", 0.0, "scripted collection: standard deviation of the Gaussian noise on the experts' actions").range(0.0, 2.0),
         ParamSpec::double("expert_final_proportion", 0.95, "share of each discriminator expert batch drawn from the final (success) transitions").range(0.0, 1.0),
         ParamSpec::double("expert_sac_rate", 0.1, "initial share of expert rows in each SAC batch (it decays by 0.99999 per update)").range(0.0, 1.0),
         ParamSpec::bool("normalize_obs", false, "normalise observations by the expert data's mean and spread before every network (not in the reference)"),
@@ -129,6 +131,8 @@ pub struct RunSettings {
     pub expert_pairs_per_task: usize,
     /// Scripted collection extra final pairs.
     pub expert_extra_final_pairs: usize,
+    /// Scripted collection action noise (standard deviation).
+    pub expert_noise: f32,
     /// Output directory.
     pub out_dir: PathBuf,
     /// Actor namespaces (empty: own).
@@ -168,7 +172,10 @@ impl RunSettings {
             normalize_obs: p.bool("normalize_obs"),
             seed: u("seed"),
         };
-        let total_env_steps = u("total_env_steps");
+        let total_env_steps = match u("bc_updates") {
+            n if n > 0 && !method.online() => n,
+            _ => u("total_env_steps"),
+        };
         let eval_every = u("eval_every_steps");
         let bc = BcConfig { batch_size, lr: p.double("bc_lr"), total_updates: total_env_steps, eval_every: if eval_every == 0 { total_env_steps } else { eval_every }, ..BcConfig::default() };
         let episode_steps = u("episode_steps") as u32;
@@ -201,6 +208,7 @@ impl RunSettings {
             expert_bags: p.string_array("expert_bags").into_iter().map(PathBuf::from).collect(),
             expert_pairs_per_task: u("expert_pairs_per_task") as usize,
             expert_extra_final_pairs: u("expert_extra_final_pairs") as usize,
+            expert_noise: p.double("expert_noise") as f32,
             out_dir: PathBuf::from(p.string("out_dir")),
             actors: p.string_array("actors"),
             threads: u("threads") as usize,

@@ -45,6 +45,7 @@ fn every_experiment_file_is_complete_and_valid() {
             assert_eq!(s.bc.lr, 1e-5, "{}", file.display());
             // The reference's expert sampling, and raw observations.
             assert_eq!((s.online.final_proportion, s.online.expert_rate, s.online.normalize_obs), (0.95, 0.1, false), "{}", file.display());
+            assert_eq!(s.expert_noise, 0.0, "{}: scripted collection without action noise", file.display());
             assert_eq!(s.tasks.len(), if s.method.multitask() { lfgp_sim::tasks::task_list(s.main).len() } else { 1 });
         }
     }
@@ -63,12 +64,61 @@ fn wrong_values_are_refused_with_the_parameter_named() {
     let dir = std::env::temp_dir().join(format!("lfgp-params-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("bad.yaml");
-    for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step")] {
+    for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step"), ("expert_noise: -0.1", "expert_noise")] {
         std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    {text}\n")).unwrap();
         let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
         let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
         let err = Params::resolve(param_specs(), &args, &identity).unwrap_err().to_string();
         assert!(err.contains(name), "{text}: {err}");
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `expert_noise` reaches the scripted collection: the same seed and sizes with and without
+/// noise give demonstrations whose actions differ, and the noisy ones stay in [−1, 1].
+#[test]
+fn expert_noise_perturbs_the_collected_demonstrations() {
+    let dir = std::env::temp_dir().join(format!("lfgp-expert-noise-{}", std::process::id()));
+    let collect = |noise: f64| {
+        let out = dir.join(format!("noise_{noise}"));
+        let text = format!("/**/learner:\n  ros__parameters:\n    method: lfgp\n    main_task: reach\n    expert_pairs_per_task: 2\n    expert_extra_final_pairs: 0\n    expert_noise: {noise:?}\n    out_dir: {}\n", out.display());
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join(format!("noise_{noise}.yaml"));
+        std::fs::write(&file, text).unwrap();
+        let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
+        assert_eq!(s.expert_noise, noise as f32);
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let bags = lfgp_learner_node::experts::expert_bags(&s, &stop).unwrap();
+        let data = lfgp_bags::read_expert_buffers(&bags).unwrap();
+        data.tasks.get("reach").expect("reach demonstrations").actions.clone()
+    };
+    let (quiet, noisy) = (collect(0.0), collect(0.2));
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(!quiet.is_empty() && !noisy.is_empty());
+    assert!(noisy.iter().all(|a| (-1.0..=1.0).contains(a)));
+    let n = quiet.len().min(noisy.len());
+    let differing = quiet[..n].iter().zip(&noisy[..n]).filter(|(a, b)| (*a - *b).abs() > 1e-6).count();
+    assert!(differing > n / 2, "{differing} of {n} action components differ");
+}
+
+/// `bc_updates` sets the length of BC runs only: LfGP from the same file keeps
+/// `total_env_steps`, and 0 leaves BC at `total_env_steps` too.
+#[test]
+fn bc_updates_lengthens_bc_runs_only() {
+    let dir = std::env::temp_dir().join(format!("lfgp-bc-updates-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let total = |method: &str, bc_updates: u64| {
+        let file = dir.join(format!("{method}_{bc_updates}.yaml"));
+        std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    method: {method}\n    main_task: reach\n    total_env_steps: 70000\n    bc_updates: {bc_updates}\n")).unwrap();
+        let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
+        if !s.method.online() {
+            assert_eq!(s.bc.total_updates, s.total_env_steps);
+        }
+        s.total_env_steps
+    };
+    assert_eq!(total("lfgp", 20_000), 70_000);
+    assert_eq!(total("multitask_bc", 20_000), 20_000);
+    assert_eq!(total("bc", 20_000), 20_000);
+    assert_eq!(total("multitask_bc", 0), 70_000);
     std::fs::remove_dir_all(&dir).unwrap();
 }
