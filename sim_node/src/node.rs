@@ -48,9 +48,14 @@ pub fn param_specs() -> Vec<ParamSpec> {
 
 /// Runs the node until shutdown (SIGINT/SIGTERM) or `max_episodes`.
 pub fn run(ros_args: RosArgs) -> anyhow::Result<()> {
+    run_with(DdsConfig::from_env()?, ros_args)
+}
+
+/// Like [`run`], with the DDS settings given instead of read from the environment.
+pub fn run_with(dds: DdsConfig, ros_args: RosArgs) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(async move {
-        let context = DdsConfig::from_env()?.context()?;
+        let context = dds.context()?;
         let mut node = RosNode::start(&context, NodeSpec::new("sim", param_specs()), ros_args)?;
         SimNode::new(&mut node)?.run(&node).await
     })

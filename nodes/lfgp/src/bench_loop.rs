@@ -5,9 +5,15 @@
 //!
 //! The whole actor is pinned to one CPU by default, as `lfgp launch` runs its actors (see
 //! `lfgp_runtime::affinity` for why); `--no-pin` measures it spread over every CPU.
+//!
+//! Both nodes are private to this process, so unless `ROS_AUTOMATIC_DISCOVERY_RANGE` or
+//! `ROS_LOCALHOST_ONLY` says otherwise their participants only use 127.0.0.1. With the ROS
+//! default (SUBNET) each participant advertises every interface's address, and RustDDS sends
+//! every ACKNACK once to each: a second datagram per acknowledgement that this host receives and
+//! drops again, three per control step (about 10 % of the loop's rate on the development VM).
 
 use anyhow::{Context as _, Result, anyhow};
-use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode};
+use lfgp_runtime::{DdsConfig, DiscoveryRange, NodeSpec, RosArgs, RosNode};
 use std::process::ExitCode;
 
 /// Options of `lfgp bench loop`.
@@ -59,11 +65,21 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
     let steps = args.episodes * lfgp_policy::schedulers::EPISODE_STEPS as u64;
     // One more episode than timed, so the simulator is still waiting when the policy stops.
     let sim_args = node_args(&ns, &[format!("max_episodes:={}", args.episodes + 1), "visual_rate_hz:=20.0".into()])?;
-    let sim = std::thread::Builder::new().name("sim".into()).spawn(move || lfgp_sim::node::run(sim_args)).context("cannot start the simulator thread")?;
+    // Loopback-only unless the environment chose a range (see the module documentation).
+    let mut dds = DdsConfig::from_env()?;
+    let range_given = ["ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY"].iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
+    if !range_given {
+        dds.range = DiscoveryRange::Localhost;
+    }
+    let discovery = match dds.range {
+        DiscoveryRange::Localhost => "localhost",
+        DiscoveryRange::Subnet => "subnet",
+    };
+    let sim = std::thread::Builder::new().name("sim".into()).spawn(move || lfgp_sim::node::run_with(dds, sim_args)).context("cannot start the simulator thread")?;
     let policy_args = node_args(&ns, &[format!("mode:={}", args.mode), format!("hidden:={}", args.hidden), "scheduler:=wrs_hc".into()])?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let stats = runtime.block_on(async move {
-        let context = DdsConfig::from_env()?.context()?;
+        let context = dds.context()?;
         let mut node = RosNode::start(&context, NodeSpec::new("policy", lfgp_policy::node::param_specs()), policy_args)?;
         lfgp_policy::node::serve(&mut node, Some(steps)).await
     })?;
@@ -76,7 +92,7 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
     let rate = (stats.commands.saturating_sub(1)) as f64 / seconds;
     let compute_us = stats.compute.as_secs_f64() * 1e6 / stats.commands.max(1) as f64;
     eprintln!(
-        "{} steps in {seconds:.3} s over DDS ({} commands re-sent, {} intentions), hidden {}, mode {}, {}; the policy computed for {compute_us:.0} µs per step",
+        "{} steps in {seconds:.3} s over DDS ({discovery} discovery, {} commands re-sent, {} intentions), hidden {}, mode {}, {}; the policy computed for {compute_us:.0} µs per step",
         stats.commands,
         stats.resent,
         stats.intentions,
@@ -85,7 +101,7 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
         pinned.map(|c| format!("pinned to CPU {c}")).unwrap_or_else(|| "not pinned".into())
     );
     println!(
-        "loop steps_per_s={rate:.0} steps={} episodes={} mode={} hidden={} policy_us={compute_us:.0} pinned_cpu={pinned_text}",
+        "loop steps_per_s={rate:.0} steps={} episodes={} mode={} hidden={} policy_us={compute_us:.0} pinned_cpu={pinned_text} discovery={discovery}",
         stats.commands, args.episodes, args.mode, args.hidden
     );
     Ok(ExitCode::SUCCESS)

@@ -146,3 +146,33 @@ fn policy_refuses_a_bad_checkpoint_file() {
     assert!(!out.status.success());
     assert!(text(&out).1.contains("cannot read /nonexistent/actor.safetensors"), "{}", text(&out).1);
 }
+
+/// The last line of `lfgp bench loop` with the given environment changes.
+fn bench_loop_line(configure: impl FnOnce(&mut std::process::Command)) -> String {
+    let mut cmd = lfgp(DOMAIN, &["bench", "loop", "--episodes", "1", "--hidden", "16"]);
+    configure(&mut cmd);
+    let out = wait_bounded(cmd.spawn().unwrap(), Duration::from_secs(120), "lfgp bench loop");
+    let (stdout, stderr) = text(&out);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    stdout.lines().last().unwrap_or_default().to_string()
+}
+
+#[test]
+fn bench_loop_runs_one_episode_in_lockstep_and_stays_on_loopback_unless_told() {
+    // No discovery range in the environment: the bench's private nodes stay on 127.0.0.1.
+    let line = bench_loop_line(|cmd| {
+        cmd.env_remove("ROS_AUTOMATIC_DISCOVERY_RANGE").env_remove("ROS_LOCALHOST_ONLY");
+    });
+    let fields: HashMap<&str, &str> = line.split_whitespace().skip(1).filter_map(|kv| kv.split_once('=')).collect();
+    assert!(line.starts_with("loop "), "{line}");
+    assert_eq!(fields.get("steps"), Some(&EPISODE_STEPS.to_string().as_str()), "{line}");
+    assert_eq!((fields.get("hidden"), fields.get("mode")), (Some(&"16"), Some(&"eval")), "{line}");
+    assert_eq!(fields.get("discovery"), Some(&"localhost"), "{line}");
+    assert!(fields.get("steps_per_s").and_then(|v| v.parse::<f64>().ok()).is_some_and(|r| r > 0.0), "{line}");
+    assert!(fields.get("pinned_cpu").is_some_and(|c| c.parse::<usize>().is_ok()), "{line}");
+    // A range the user sets is honoured.
+    let line = bench_loop_line(|cmd| {
+        cmd.env("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET").arg("--no-pin");
+    });
+    assert!(line.contains("discovery=subnet") && line.contains("pinned_cpu=none"), "{line}");
+}

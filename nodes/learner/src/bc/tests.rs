@@ -51,6 +51,22 @@ fn multitask_net(tasks: usize, seed: u64) -> MultitaskActorCritic {
     .unwrap()
 }
 
+/// A single-task (DAC-shaped) network of `hidden` units, seeded 8.
+fn dac_net(hidden: usize) -> DacNets {
+    let config = DacNetsConfig {
+        obs_dim: ROW_DIM,
+        action_dim: ACTION_DIM,
+        hidden,
+    };
+    DacNets::new(
+        config,
+        &mut ChaCha8Rng::seed_from_u64(8),
+        DType::F32,
+        &Device::Cpu,
+    )
+    .unwrap()
+}
+
 fn fast(config: BcConfig) -> BcConfig {
     BcConfig {
         batch_size: 64,
@@ -176,18 +192,7 @@ fn multitask_loss_decreases_and_trains_trunk_and_policy_heads_only() {
 #[test]
 fn single_task_bc_trains_the_dac_policy() {
     let data = experts(1, 200, 7);
-    let config = DacNetsConfig {
-        obs_dim: ROW_DIM,
-        action_dim: ACTION_DIM,
-        hidden: 32,
-    };
-    let net = DacNets::new(
-        config,
-        &mut ChaCha8Rng::seed_from_u64(8),
-        DType::F32,
-        &Device::Cpu,
-    )
-    .unwrap();
+    let net = dac_net(32);
     let mut learner = BcLearner::new(
         net,
         BcConfig {
@@ -300,18 +305,7 @@ fn early_stopping_keeps_the_best_epoch_weights() {
 #[test]
 fn early_stopping_refuses_data_too_small_to_split() {
     let data = experts(1, 1, 16);
-    let config = DacNetsConfig {
-        obs_dim: ROW_DIM,
-        action_dim: ACTION_DIM,
-        hidden: 8,
-    };
-    let net = DacNets::new(
-        config,
-        &mut ChaCha8Rng::seed_from_u64(8),
-        DType::F32,
-        &Device::Cpu,
-    )
-    .unwrap();
+    let net = dac_net(8);
     let mut learner = BcLearner::new(net, BcConfig::default()).unwrap();
     let err = learner
         .train_early_stopping(
