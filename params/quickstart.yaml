@@ -1,7 +1,7 @@
 # The quick start (the README's main command): on a 2-core CPU, in one process.
 # Collects scripted demonstrations of reach's task list, trains a reduced LfGP (small networks,
 # short warm-up, faster policy learning rate, normalised observations, a slower discriminator,
-# gamma 0.95) and multitask BC on the same bag, evaluates both every few thousand env steps and
+# clipped rewards, gamma 0.95) and multitask BC on the same bag, evaluates both every few thousand env steps and
 # writes runs/quickstart/<method>/{eval.csv,learning_curves.png,eval_table.md} and
 # runs/quickstart/comparison.png. Why each reduction: README, "The quick start: what it reaches".
 /**:
@@ -31,6 +31,9 @@ launch:
     disc_lr: 3.0e-5            # 10x slower than the paper: a discriminator that separates perfectly
                                # within a few thousand updates drives every reward to about -7 and
                                # the critic apart (loss in the thousands)
+    reward_clip: 3.0           # rewards (discriminator logits) within +-3: without, a discriminator
+                               # that keeps winning drove rewards to about -5 and the critic loss
+                               # to 70-90 after 40k, and seed 3 fell from 0.84 to 0.52
     tau: 5.0e-3
     gamma: 0.95                # short horizon: reach needs about 20 steps, and Q stays in tens
     normalize_obs: true        # expert mean and spread: positions of a few cm become visible

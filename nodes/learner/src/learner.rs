@@ -72,11 +72,16 @@ pub struct LearnerConfig {
     pub disc_optimizer: AdamConfig,
     /// Gradient-penalty weight λ (10).
     pub gp_lambda: f64,
+    /// Rewards (the discriminator's logits) are clipped to ±this; 0 (the reference) does not
+    /// clip. A discriminator that keeps winning drives the policy's rewards ever lower and the
+    /// critic's targets with them; a bound keeps the critic's scale.
+    #[serde(default)]
+    pub reward_clip: f64,
 }
 
 impl Default for LearnerConfig {
     fn default() -> Self {
-        Self { sac: SacConfig::default(), disc_optimizer: AdamConfig::adamw(3e-4, 0.01), gp_lambda: 10.0 }
+        Self { sac: SacConfig::default(), disc_optimizer: AdamConfig::adamw(3e-4, 0.01), gp_lambda: 10.0, reward_clip: 0.0 }
     }
 }
 
@@ -231,9 +236,12 @@ impl<M: LearnerNetworks> Learner<M> {
         Ok(Tensor::cat(&[obs, &zero_absorbing_actions(obs, action)?], 1)?)
     }
 
-    /// Rewards `(n, T)`: the discriminator's raw logits on the batch's `(s, a)`.
+    /// Rewards `(n, T)`: the discriminator's logits on the batch's `(s, a)`, clipped to
+    /// ±[`LearnerConfig::reward_clip`] when that is positive.
     pub fn rewards(&self, batch: &SacBatch) -> Result<Tensor> {
-        self.disc.logits(&self.disc_input(&batch.obs, &batch.action)?, Weights::Detached)
+        let logits = self.disc.logits(&self.disc_input(&batch.obs, &batch.action)?, Weights::Detached)?;
+        let c = self.config.reward_clip;
+        Ok(if c > 0.0 { logits.clamp(-c, c)? } else { logits })
     }
 
     /// One discriminator step (loss with gradient penalty, AdamW, no clipping). On the CPU the

@@ -123,3 +123,22 @@ fn bad_batches_are_errors() {
     s.action = Tensor::zeros((4, 3), DType::F32, &dev).unwrap();
     assert!(l.update(&s, &d).is_err());
 }
+
+#[test]
+fn reward_clip_bounds_the_rewards_and_nothing_else() {
+    let dev = Device::Cpu;
+    let (sac, _) = batches(0, SIZES.tasks, 64);
+    let raw = LfgpLearner::new(SIZES, LearnerConfig::default(), 42, DType::F32, &dev).unwrap();
+    let raw_rewards = raw.rewards(&sac).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let spread = raw_rewards.iter().fold(0.0f32, |m, r| m.max(r.abs()));
+    assert!(spread > 0.0, "the untrained discriminator gives non-zero logits");
+    // A bound inside the logits' range, so some are clipped and some are not.
+    let c = spread / 2.0;
+    let clipped = LfgpLearner::new(SIZES, LearnerConfig { reward_clip: c as f64, ..LearnerConfig::default() }, 42, DType::F32, &dev).unwrap();
+    let clipped_rewards = clipped.rewards(&sac).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(raw_rewards.len(), clipped_rewards.len());
+    assert!(raw_rewards.iter().any(|r| r.abs() > c) && raw_rewards.iter().any(|r| r.abs() < c));
+    for (r, k) in raw_rewards.iter().zip(&clipped_rewards) {
+        assert!((r.clamp(-c, c) - k).abs() < 1e-6, "{r} clipped to ±{c} gave {k}");
+    }
+}

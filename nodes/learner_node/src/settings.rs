@@ -52,6 +52,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("gamma", 0.99, "discount").range(0.0, 1.0),
         ParamSpec::double("initial_alpha", 0.01, "initial temperature of every task").range(1e-12, 1.0e6),
         ParamSpec::double("gp_lambda", 10.0, "gradient-penalty weight").range(0.0, 1.0e6),
+        ParamSpec::double("reward_clip", 0.0, "clip the rewards (discriminator logits) to plus or minus this; 0: no clipping, as the reference").range(0.0, 1.0e6),
         ParamSpec::double("expert_noise", 0.0, "scripted collection: standard deviation of the Gaussian noise on the experts' actions").range(0.0, 2.0),
         ParamSpec::double("expert_final_proportion", 0.95, "share of each discriminator expert batch drawn from the final (success) transitions").range(0.0, 1.0),
         ParamSpec::double("expert_sac_rate", 0.1, "initial share of expert rows in each SAC batch (it decays by 0.99999 per update)").range(0.0, 1.0),
@@ -83,6 +84,7 @@ fn learner_config(p: &Params) -> LearnerConfig {
         },
         disc_optimizer: AdamConfig::adamw(p.double("disc_lr"), wd),
         gp_lambda: p.double("gp_lambda"),
+        reward_clip: p.double("reward_clip"),
     }
 }
 

@@ -57,6 +57,7 @@ fn the_quickstart_file_is_valid() {
     let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
     assert_eq!(s.main.name(), "reach");
     assert!(s.total_env_steps <= 100_000);
+    assert_eq!(s.online.learner.reward_clip, 3.0, "the quick start bounds its rewards");
 }
 
 #[test]
@@ -64,7 +65,7 @@ fn wrong_values_are_refused_with_the_parameter_named() {
     let dir = std::env::temp_dir().join(format!("lfgp-params-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("bad.yaml");
-    for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step"), ("expert_noise: -0.1", "expert_noise")] {
+    for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step"), ("expert_noise: -0.1", "expert_noise"), ("reward_clip: -1.0", "reward_clip")] {
         std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    {text}\n")).unwrap();
         let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
         let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
