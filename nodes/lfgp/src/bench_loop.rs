@@ -66,11 +66,7 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
     // One more episode than timed, so the simulator is still waiting when the policy stops.
     let sim_args = node_args(&ns, &[format!("max_episodes:={}", args.episodes + 1), "visual_rate_hz:=20.0".into()])?;
     // Loopback-only unless the environment chose a range (see the module documentation).
-    let mut dds = DdsConfig::from_env()?;
-    let range_given = ["ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY"].iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
-    if !range_given {
-        dds.range = DiscoveryRange::Localhost;
-    }
+    let dds = DdsConfig::from_env_or_range(DiscoveryRange::Localhost)?;
     let discovery = match dds.range {
         DiscoveryRange::Localhost => "localhost",
         DiscoveryRange::Subnet => "subnet",

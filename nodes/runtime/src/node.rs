@@ -40,8 +40,19 @@ impl DdsConfig {
         Self::from_vars(|name| std::env::var(name).ok())
     }
 
+    /// Like [`DdsConfig::from_env`], with `range` where neither variable sets one (for nodes
+    /// private to one process, which nothing outside needs to discover).
+    pub fn from_env_or_range(range: DiscoveryRange) -> Result<DdsConfig> {
+        Self::from_vars_or_range(|name| std::env::var(name).ok(), range)
+    }
+
     /// Like [`DdsConfig::from_env`], with the variables supplied by `get`.
     pub fn from_vars(get: impl Fn(&str) -> Option<String>) -> Result<DdsConfig> {
+        Self::from_vars_or_range(get, DiscoveryRange::Subnet)
+    }
+
+    /// Like [`DdsConfig::from_env_or_range`], with the variables supplied by `get`.
+    pub fn from_vars_or_range(get: impl Fn(&str) -> Option<String>, default_range: DiscoveryRange) -> Result<DdsConfig> {
         let domain_id = match get("ROS_DOMAIN_ID").map(|v| v.trim().to_string()).filter(|v| !v.is_empty()) {
             None => 0,
             Some(v) => v.parse::<u16>().ok().filter(|d| *d <= MAX_DOMAIN_ID).ok_or(Error::Env {
@@ -66,7 +77,8 @@ impl DdsConfig {
                 });
             }
             None if get("ROS_LOCALHOST_ONLY").is_some_and(|v| v.trim() == "1") => DiscoveryRange::Localhost,
-            None => DiscoveryRange::Subnet,
+            None if get("ROS_LOCALHOST_ONLY").is_some_and(|v| !v.trim().is_empty()) => DiscoveryRange::Subnet,
+            None => default_range,
         };
         Ok(DdsConfig { domain_id, range })
     }
@@ -299,5 +311,15 @@ mod tests {
         let err = DdsConfig::from_vars(vars(&[("ROS_DOMAIN_ID", "300")])).unwrap_err().to_string();
         assert!(err.contains("ROS_DOMAIN_ID=300") && err.contains("0 to 232"), "{err}");
         assert!(DdsConfig::from_vars(vars(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "moon")])).is_err());
+    }
+
+    #[test]
+    fn a_default_range_applies_only_where_no_variable_sets_one() {
+        let local = DiscoveryRange::Localhost;
+        assert_eq!(DdsConfig::from_vars_or_range(vars(&[]), local).unwrap().range, local);
+        assert_eq!(DdsConfig::from_vars_or_range(vars(&[("ROS_LOCALHOST_ONLY", " ")]), local).unwrap().range, local);
+        for set in [&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")][..], &[("ROS_LOCALHOST_ONLY", "0")][..]] {
+            assert_eq!(DdsConfig::from_vars_or_range(vars(set), local).unwrap().range, DiscoveryRange::Subnet, "{set:?}");
+        }
     }
 }
