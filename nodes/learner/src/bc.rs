@@ -240,7 +240,8 @@ impl<N: ActorCritic> BcLearner<N> {
 
     /// Runs updates up to `config.total_updates`, calling `on_update(updates, loss)` after each
     /// (a progress bar's hook) and `on_eval(updates, net)` after every `config.eval_every`
-    /// updates (the cadence of LfGP and DAC). Returns the last loss.
+    /// updates (the cadence of LfGP and DAC) and after the last update, as an LfGP run ends
+    /// with an evaluation. Returns the last loss.
     pub fn train<R: Rng + ?Sized>(
         &mut self,
         experts: &ExpertBuffers,
@@ -249,12 +250,19 @@ impl<N: ActorCritic> BcLearner<N> {
         mut on_eval: impl FnMut(u64, &N) -> Result<()>,
     ) -> Result<f64> {
         let mut loss = f64::NAN;
+        // Nothing new to evaluate until an update runs (a resumed learner may already be done).
+        let mut evaluated = true;
         while self.updates < self.config.total_updates {
             loss = self.update(experts, rng)?;
             on_update(self.updates, loss);
-            if self.config.eval_every > 0 && self.updates % self.config.eval_every == 0 {
+            evaluated = self.config.eval_every > 0 && self.updates % self.config.eval_every == 0;
+            if evaluated {
                 on_eval(self.updates, &self.net)?;
             }
+        }
+        // Without this, a run whose length is no multiple of the cadence would end unevaluated.
+        if !evaluated && self.config.eval_every > 0 {
+            on_eval(self.updates, &self.net)?;
         }
         Ok(loss)
     }

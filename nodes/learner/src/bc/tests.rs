@@ -215,6 +215,17 @@ fn single_task_bc_trains_the_dac_policy() {
     assert_eq!(evals, vec![50, 100, 150, 200], "evaluation cadence");
     let end = learner.dataset_loss(&data, &all).unwrap();
     assert!(end < 0.3 * start, "loss {start} -> {end}");
+    // Done already: training again runs and evaluates nothing.
+    learner.train(&data, &mut rng, |_, _| panic!("no update"), |_, _| panic!("no evaluation")).unwrap();
+    // A length that is no multiple of the cadence still ends with an evaluation.
+    let mut odd = BcLearner::new(dac_net(32), BcConfig { total_updates: 120, eval_every: 50, ..fast(BcConfig::default()) }).unwrap();
+    let mut odd_evals = Vec::new();
+    odd.train(&data, &mut rng, |_, _| {}, |updates, _net| {
+        odd_evals.push(updates);
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(odd_evals, vec![50, 100, 120], "the last update is an evaluation point");
     // A multitask data set does not fit a single-task network.
     assert!(learner.update(&experts(2, 20, 1), &mut rng).is_err());
 }
