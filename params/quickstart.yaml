@@ -1,8 +1,9 @@
 # The quick start (the README's main command): on a 2-core CPU, in one process.
 # Collects scripted demonstrations of reach's task list, trains a reduced LfGP (small networks,
 # short warm-up, faster policy learning rate, normalised observations, a slower discriminator,
-# clipped rewards, gamma 0.95) and multitask BC on the same bag, evaluates both every few thousand env steps and
-# writes runs/quickstart/<method>/{eval.csv,learning_curves.png,eval_table.md} and
+# clipped rewards, gamma 0.95) and multitask BC on the same bag, evaluates both every 10k env
+# steps (BC: updates) and at the end, and writes
+# runs/quickstart/<method>/{eval.csv,learning_curves.png,eval_table.md} and
 # runs/quickstart/comparison.png. Why each reduction: README, "The quick start: what it reaches".
 /**:
   ros__parameters:
