@@ -42,7 +42,8 @@ pub struct BcConfig {
     pub weight_decay: f64,
     /// Updates of a full run (2 M; 4 M for Insert), as for LfGP and DAC.
     pub total_updates: u64,
-    /// Updates between evaluations (100k), as for LfGP and DAC.
+    /// Updates between evaluations (100k), as for LfGP and DAC; a run also ends with one.
+    /// 0: only at the end.
     pub eval_every: u64,
 }
 
@@ -240,8 +241,8 @@ impl<N: ActorCritic> BcLearner<N> {
 
     /// Runs updates up to `config.total_updates`, calling `on_update(updates, loss)` after each
     /// (a progress bar's hook) and `on_eval(updates, net)` after every `config.eval_every`
-    /// updates (the cadence of LfGP and DAC) and after the last update, as an LfGP run ends
-    /// with an evaluation. Returns the last loss.
+    /// updates (the cadence of LfGP and DAC; 0: none) and after the last update, as an LfGP
+    /// run ends with an evaluation. Returns the last loss.
     pub fn train<R: Rng + ?Sized>(
         &mut self,
         experts: &ExpertBuffers,
@@ -260,8 +261,8 @@ impl<N: ActorCritic> BcLearner<N> {
                 on_eval(self.updates, &self.net)?;
             }
         }
-        // Without this, a run whose length is no multiple of the cadence would end unevaluated.
-        if !evaluated && self.config.eval_every > 0 {
+        // A run whose length is no multiple of the cadence (or without one) ends evaluated too.
+        if !evaluated {
             on_eval(self.updates, &self.net)?;
         }
         Ok(loss)

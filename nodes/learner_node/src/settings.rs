@@ -179,7 +179,7 @@ impl RunSettings {
             _ => u("total_env_steps"),
         };
         let eval_every = u("eval_every_steps");
-        let bc = BcConfig { batch_size, lr: p.double("bc_lr"), total_updates: total_env_steps, eval_every: if eval_every == 0 { total_env_steps } else { eval_every }, ..BcConfig::default() };
+        let bc = BcConfig { batch_size, lr: p.double("bc_lr"), total_updates: total_env_steps, eval_every, ..BcConfig::default() };
         let episode_steps = u("episode_steps") as u32;
         if method.online() && total_env_steps < online.buffer_warmup {
             log::warn!("total_env_steps {total_env_steps} ends before buffer_warmup {}: no update will run", online.buffer_warmup);

@@ -226,6 +226,15 @@ fn single_task_bc_trains_the_dac_policy() {
     })
     .unwrap();
     assert_eq!(odd_evals, vec![50, 100, 120], "the last update is an evaluation point");
+    // No cadence: one evaluation, at the end.
+    let mut once = BcLearner::new(dac_net(32), BcConfig { total_updates: 30, eval_every: 0, ..fast(BcConfig::default()) }).unwrap();
+    let mut once_evals = Vec::new();
+    once.train(&data, &mut rng, |_, _| {}, |updates, _net| {
+        once_evals.push(updates);
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(once_evals, vec![30], "eval_every 0 evaluates only at the end");
     // A multitask data set does not fit a single-task network.
     assert!(learner.update(&experts(2, 20, 1), &mut rng).is_err());
 }
