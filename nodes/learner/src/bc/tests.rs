@@ -75,6 +75,20 @@ fn fast(config: BcConfig) -> BcConfig {
     }
 }
 
+/// The updates at which a fresh single-task BC run of `total_updates`, evaluated every
+/// `eval_every`, calls its evaluation hook.
+fn evaluation_points(data: &ExpertBuffers, total_updates: u64, eval_every: u64, rng: &mut ChaCha8Rng) -> Vec<u64> {
+    let mut learner = BcLearner::new(dac_net(32), BcConfig { total_updates, eval_every, ..fast(BcConfig::default()) }).unwrap();
+    let mut points = Vec::new();
+    learner
+        .train(data, rng, |_, _| {}, |updates, _net| {
+            points.push(updates);
+            Ok(())
+        })
+        .unwrap();
+    points
+}
+
 fn values(vars: &[(String, Var)]) -> Vec<Vec<f32>> {
     vars.iter()
         .map(|(_, v)| {
@@ -217,24 +231,10 @@ fn single_task_bc_trains_the_dac_policy() {
     assert!(end < 0.3 * start, "loss {start} -> {end}");
     // Done already: training again runs and evaluates nothing.
     learner.train(&data, &mut rng, |_, _| panic!("no update"), |_, _| panic!("no evaluation")).unwrap();
-    // A length that is no multiple of the cadence still ends with an evaluation.
-    let mut odd = BcLearner::new(dac_net(32), BcConfig { total_updates: 120, eval_every: 50, ..fast(BcConfig::default()) }).unwrap();
-    let mut odd_evals = Vec::new();
-    odd.train(&data, &mut rng, |_, _| {}, |updates, _net| {
-        odd_evals.push(updates);
-        Ok(())
-    })
-    .unwrap();
-    assert_eq!(odd_evals, vec![50, 100, 120], "the last update is an evaluation point");
-    // No cadence: one evaluation, at the end.
-    let mut once = BcLearner::new(dac_net(32), BcConfig { total_updates: 30, eval_every: 0, ..fast(BcConfig::default()) }).unwrap();
-    let mut once_evals = Vec::new();
-    once.train(&data, &mut rng, |_, _| {}, |updates, _net| {
-        once_evals.push(updates);
-        Ok(())
-    })
-    .unwrap();
-    assert_eq!(once_evals, vec![30], "eval_every 0 evaluates only at the end");
+    // A length that is no multiple of the cadence still ends with an evaluation, and without a
+    // cadence the end is the only one.
+    assert_eq!(evaluation_points(&data, 120, 50, &mut rng), vec![50, 100, 120], "the last update is an evaluation point");
+    assert_eq!(evaluation_points(&data, 30, 0, &mut rng), vec![30], "eval_every 0 evaluates only at the end");
     // A multitask data set does not fit a single-task network.
     assert!(learner.update(&experts(2, 20, 1), &mut rng).is_err());
 }
