@@ -23,6 +23,9 @@ if ! command -v tmux >/dev/null 2>&1; then
 fi
 tmux -V
 
+echo "== core libraries without ROS =="
+bash tests/ros-free-cores.sh
+
 echo "== build =="
 cargo build --workspace --all-targets --locked
 

@@ -10,7 +10,7 @@
 
 use anyhow::{Context as _, Result};
 use lfgp_learner_node::experiment::reset_variant;
-use lfgp_policy::node::PolicyActor;
+use lfgp_policy::PolicyActor;
 use lfgp_sim::layout::BLUE_REL_EE;
 use lfgp_sim::tasks::task_list;
 use lfgp_sim::{EnvConfig, PlayEnv, Task};

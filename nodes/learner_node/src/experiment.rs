@@ -15,7 +15,7 @@ use lfgp_learner::bc::{BcLearner, EarlyStopping};
 use lfgp_learner::replay::ExpertBuffers;
 use lfgp_learner::trainer::{Method, OnlineTrainer, actor_safetensors_from};
 use lfgp_learner::transitions::Transition;
-use lfgp_policy::node::PolicyActor;
+use lfgp_policy::PolicyActor;
 use lfgp_policy::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decision_step};
 use lfgp_policy::{ActorCritic, ActorCriticConfig, DacNets, DacNetsConfig, MultitaskActorCritic, Noise};
 use lfgp_runtime::progress::Progress;

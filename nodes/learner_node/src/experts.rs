@@ -3,13 +3,16 @@
 
 use crate::settings::RunSettings;
 use anyhow::{Context as _, Result, bail};
-use lfgp_expert::collect::{Collection, collect};
+use lfgp_bags::WriterOptions;
+use lfgp_expert::collect::{Collection, collect_with};
 use lfgp_expert::guide::Protocol;
 use lfgp_expert::scripted::ScriptedDemonstrator;
 use lfgp_learner::replay::ExpertBuffers;
+use lfgp_runtime::progress::Reporter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 /// The bag directory a run collects into when it is given none.
 pub fn collected_bag_dir(out_dir: &Path) -> PathBuf {
@@ -53,7 +56,8 @@ pub fn expert_bags(s: &RunSettings, stop: &Arc<AtomicBool>) -> Result<Vec<PathBu
         s.expert_extra_final_pairs,
         dir.display()
     );
-    let summary = collect(&collection, &mut ScriptedDemonstrator::new(s.expert_noise, collection.seed))?;
+    let mut demonstrator = ScriptedDemonstrator::new(s.expert_noise, collection.seed);
+    let summary = collect_with(&collection, WriterOptions::default(), &mut demonstrator, &mut Reporter::new(Duration::from_secs(2)))?;
     log::info!("collected {} episodes ({} kept) in {:.1} s", summary.progress.episodes, summary.progress.kept, summary.seconds);
     Ok(vec![dir])
 }

@@ -7,8 +7,9 @@
 use crate::experiment::{EvalPoint, EvalSink};
 use crate::settings::RunSettings;
 use anyhow::{Context as _, Result};
-use lfgp_learner::evaluation::{EvalConfig, EvalLog, EvalProgress, EvalResult, evaluate, plot_learning_curves};
-use lfgp_policy::node::PolicyActor;
+use lfgp_learner::evaluation::{EvalConfig, EvalLog, EvalProgress, EvalResult, evaluate};
+use lfgp_report::plot_learning_curves;
+use lfgp_policy::PolicyActor;
 use lfgp_sim::Task;
 use std::path::PathBuf;
 use std::sync::Mutex;

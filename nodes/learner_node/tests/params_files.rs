@@ -62,8 +62,8 @@ fn the_quickstart_file_is_valid() {
 
 #[test]
 fn wrong_values_are_refused_with_the_parameter_named() {
-    let dir = std::env::temp_dir().join(format!("lfgp-params-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir_scratch = lfgp_test_support::scratch("params");
+    let dir = dir_scratch.path().to_path_buf();
     let file = dir.join("bad.yaml");
     for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step"), ("expert_noise: -0.1", "expert_noise"), ("reward_clip: -1.0", "reward_clip")] {
         std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    {text}\n")).unwrap();
@@ -72,14 +72,14 @@ fn wrong_values_are_refused_with_the_parameter_named() {
         let err = Params::resolve(param_specs(), &args, &identity).unwrap_err().to_string();
         assert!(err.contains(name), "{text}: {err}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// `expert_noise` reaches the scripted collection: the same seed and sizes with and without
 /// noise give demonstrations whose actions differ, and the noisy ones stay in [−1, 1].
 #[test]
 fn expert_noise_perturbs_the_collected_demonstrations() {
-    let dir = std::env::temp_dir().join(format!("lfgp-expert-noise-{}", std::process::id()));
+    let dir_scratch = lfgp_test_support::scratch("expert-noise");
+    let dir = dir_scratch.path().join("expert-noise");
     let collect = |noise: f64| {
         let out = dir.join(format!("noise_{noise}"));
         let text = format!("/**/learner:\n  ros__parameters:\n    method: lfgp\n    main_task: reach\n    expert_pairs_per_task: 2\n    expert_extra_final_pairs: 0\n    expert_noise: {noise:?}\n    out_dir: {}\n", out.display());
@@ -94,7 +94,6 @@ fn expert_noise_perturbs_the_collected_demonstrations() {
         data.tasks.get("reach").expect("reach demonstrations").actions.clone()
     };
     let (quiet, noisy) = (collect(0.0), collect(0.2));
-    std::fs::remove_dir_all(&dir).unwrap();
     assert!(!quiet.is_empty() && !noisy.is_empty());
     assert!(noisy.iter().all(|a| (-1.0..=1.0).contains(a)));
     let n = quiet.len().min(noisy.len());
@@ -106,8 +105,8 @@ fn expert_noise_perturbs_the_collected_demonstrations() {
 /// `total_env_steps`, and 0 leaves BC at `total_env_steps` too.
 #[test]
 fn bc_updates_lengthens_bc_runs_only() {
-    let dir = std::env::temp_dir().join(format!("lfgp-bc-updates-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir_scratch = lfgp_test_support::scratch("bc-updates");
+    let dir = dir_scratch.path().to_path_buf();
     let total = |method: &str, bc_updates: u64| {
         let file = dir.join(format!("{method}_{bc_updates}.yaml"));
         std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    method: {method}\n    main_task: reach\n    total_env_steps: 70000\n    bc_updates: {bc_updates}\n")).unwrap();
@@ -121,5 +120,4 @@ fn bc_updates_lengthens_bc_runs_only() {
     assert_eq!(total("multitask_bc", 20_000), 20_000);
     assert_eq!(total("bc", 20_000), 20_000);
     assert_eq!(total("multitask_bc", 0), 70_000);
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -15,7 +15,7 @@ use crate::bag_types::{self, RawStream};
 use anyhow::{bail, Context as _, Result};
 use futures::StreamExt as _;
 use lfgp_bags::{BagWriter, Qos, Topic, WriterOptions};
-use lfgp_expert::cli::BagWriteArgs;
+use lfgp_teleop_expert::cli::BagWriteArgs;
 use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode};
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -71,13 +71,13 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
         DiscoveryRange::Localhost => "localhost",
         DiscoveryRange::Subnet => "subnet",
     };
-    let sim = std::thread::Builder::new().name("sim".into()).spawn(move || lfgp_sim::node::run_with(dds, sim_args)).context("cannot start the simulator thread")?;
+    let sim = std::thread::Builder::new().name("sim".into()).spawn(move || lfgp_sim_node::run_with(dds, sim_args)).context("cannot start the simulator thread")?;
     let policy_args = node_args(&ns, &[format!("mode:={}", args.mode), format!("hidden:={}", args.hidden), "scheduler:=wrs_hc".into()])?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let stats = runtime.block_on(async move {
         let context = dds.context()?;
-        let mut node = RosNode::start(&context, NodeSpec::new("policy", lfgp_policy::node::param_specs()), policy_args)?;
-        lfgp_policy::node::serve(&mut node, Some(steps)).await
+        let mut node = RosNode::start(&context, NodeSpec::new("policy", lfgp_policy_node::param_specs()), policy_args)?;
+        lfgp_policy_node::serve(&mut node, Some(steps)).await
     })?;
     if sim.is_finished() {
         sim.join().map_err(|_| anyhow!("the simulator thread panicked"))??;

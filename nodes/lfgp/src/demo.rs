@@ -10,7 +10,8 @@ use lfgp_msgs::std_msgs::msg::Header;
 use lfgp_runtime::{qos, DdsConfig, NodeSpec, RosArgs, RosNode};
 use lfgp_sim::layout;
 use lfgp_sim::motion::{pick_and_place, WaypointFollower};
-use lfgp_sim::render::{render_png, EpisodeTrace};
+use lfgp_report::render_png;
+use lfgp_sim::trace::EpisodeTrace;
 use std::process::ExitCode;
 use std::time::Duration;
 

@@ -6,7 +6,7 @@
 use anyhow::{Context as _, Result, anyhow, bail};
 use lfgp_learner::evaluation::{self, CSV_FILE, EvalConfig, EvalLog, EvalProgress, EvalResult};
 use lfgp_learner::{CheckpointState, DacLearner, LfgpLearner, STATE_FILE, TENSORS_FILE};
-use lfgp_policy::node::PolicyActor;
+use lfgp_policy::PolicyActor;
 use lfgp_sim::Task;
 use lfgp_sim::tasks::task_list;
 use std::path::{Path, PathBuf};
@@ -221,8 +221,8 @@ pub fn run(args: EvalArgs) -> Result<ExitCode> {
         log.append(&result.rows(env_steps, updates, &method))?;
         std::fs::write(dir.join(TABLE_FILE), format!("# {method} on {main} after {env_steps} env steps, {updates} updates\n\n{table}"))
             .with_context(|| format!("cannot write {}", dir.join(TABLE_FILE).display()))?;
-        evaluation::plot_learning_curves(log.rows(), Some(main), &dir.join(CURVES_FILE))?;
-        evaluation::plot_evaluation_bars(&result, &format!("{method} · {main} · {env_steps} env steps"), &dir.join(BARS_FILE))?;
+        lfgp_report::plot_learning_curves(log.rows(), Some(main), &dir.join(CURVES_FILE))?;
+        lfgp_report::plot_evaluation_bars(&result, &format!("{method} · {main} · {env_steps} env steps"), &dir.join(BARS_FILE))?;
         eprintln!("appended {} rows to {}; wrote {TABLE_FILE}, {CURVES_FILE}, {BARS_FILE}", result.tasks.len(), log.path().display());
     }
     println!("{}", summary_line(&result, &method, env_steps, updates, seconds));

@@ -100,7 +100,7 @@ pub fn run(mut args: LaunchArgs, ros_args: RosArgs) -> Result<ExitCode> {
 
 fn in_process(s: &RunSettings) -> Result<ExitCode> {
     lfgp_learner_node::node::set_update_threads(s.threads);
-    let stop = lfgp_expert::cli::stop_on_signals()?;
+    let stop = lfgp_teleop_expert::cli::stop_on_signals()?;
     let started = Instant::now();
     let bags = lfgp_learner_node::experts::expert_bags(s, &stop)?;
     let experts = lfgp_learner_node::experts::load_expert_buffers(s, &bags)?;
@@ -112,7 +112,7 @@ fn in_process(s: &RunSettings) -> Result<ExitCode> {
 
 /// Several methods in process, one after the other, on one expert bag.
 fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: &RosArgs) -> Result<ExitCode> {
-    let stop = lfgp_expert::cli::stop_on_signals()?;
+    let stop = lfgp_teleop_expert::cli::stop_on_signals()?;
     let started = Instant::now();
     let bags = lfgp_learner_node::experts::expert_bags(base, &stop)?;
     let collected = started.elapsed().as_secs_f64();
@@ -141,7 +141,7 @@ fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: 
     }
     if !main_rows.is_empty() {
         let path = base.out_dir.join("comparison.png");
-        lfgp_learner::evaluation::plot_learning_curves(&main_rows, Some(base.main), &path)?;
+        lfgp_report::plot_learning_curves(&main_rows, Some(base.main), &path)?;
         println!("main-task learning curves of every method: {}", path.display());
     }
     println!("launch main_task={} {} collect_s={collected:.1} total_s={:.1}", base.main.name(), lines.join(" "), started.elapsed().as_secs_f64());
@@ -208,7 +208,7 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
     let file = args.file.as_deref().expect("resolved in run").display().to_string();
     let actors = launch.int("actors").max(1) as usize;
     let namespaces: Vec<String> = (1..=actors).map(|i| format!("/actor_{i}")).collect();
-    let stop = lfgp_expert::cli::stop_on_signals()?;
+    let stop = lfgp_teleop_expert::cli::stop_on_signals()?;
     let started = Instant::now();
     // Collect the expert data first (once), so every process agrees on the bag.
     let bags = lfgp_learner_node::experts::expert_bags(s, &stop)?;

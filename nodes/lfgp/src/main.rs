@@ -34,7 +34,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// The simulator node (same as `sim_node`), or `lfgp sim render` for a picture of an episode.
-    #[command(after_help = lfgp_runtime::help_text(&lfgp_sim::node::param_specs()))]
+    #[command(after_help = lfgp_runtime::help_text(&lfgp_sim_node::param_specs()))]
     Sim {
         #[command(subcommand)]
         action: Option<SimAction>,
@@ -55,7 +55,7 @@ enum Command {
     #[command(subcommand)]
     Toy(toy::ToyCommand),
     /// The policy node (same as `policy_node`): observations in, commands and intentions out.
-    #[command(after_help = lfgp_runtime::help_text(&lfgp_policy::node::param_specs()))]
+    #[command(after_help = lfgp_runtime::help_text(&lfgp_policy_node::param_specs()))]
     Policy,
     /// The learner node (same as `learner_node`): transitions from the actors' topics in, policy checkpoints and evaluations out.
     #[command(after_help = lfgp_runtime::help_text(&lfgp_learner_node::param_specs()))]
@@ -109,7 +109,7 @@ fn main() -> ExitCode {
         Command::Bench(Bench::Bag(args)) => bag::bench(args),
         Command::Bench(Bench::Learner(args)) => bench_learner::run(args),
         Command::Bag(command) => bag::run(command, ros_args),
-        Command::Sim { action: None } => lfgp_sim::node::run(ros_args).map(|()| ExitCode::SUCCESS),
+        Command::Sim { action: None } => lfgp_sim_node::run(ros_args).map(|()| ExitCode::SUCCESS),
         Command::Sim { action: Some(SimAction::Render { seed, out }) } => render(seed, &out),
         Command::DriverCheck(args) => driver_check::run(args, ros_args),
         Command::Demo(args) => demo::run(args, ros_args),
@@ -133,7 +133,7 @@ fn main() -> ExitCode {
 fn render(seed: u64, out: &std::path::Path) -> anyhow::Result<ExitCode> {
     let mut env = lfgp_sim::PlayEnv::new(lfgp_sim::EnvConfig::default(), seed)?;
     let trace = lfgp_sim::motion::record_stack_demonstration(&mut env, seed);
-    lfgp_sim::render::render_png(&trace, out)?;
+    lfgp_report::render_png(&trace, out)?;
     let events: Vec<String> = trace.events.iter().map(|(step, what)| format!("{what} at step {step}")).collect();
     eprintln!("wrote {} ({} steps; {})", out.display(), trace.ee.len().saturating_sub(1), if events.is_empty() { "no task succeeded".into() } else { events.join(", ") });
     Ok(ExitCode::SUCCESS)

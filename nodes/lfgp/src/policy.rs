@@ -5,5 +5,5 @@ use std::process::ExitCode;
 
 /// Entry point of the subcommand: runs the node until shutdown.
 pub fn run(ros_args: RosArgs) -> anyhow::Result<ExitCode> {
-    lfgp_policy::node::run(ros_args).map(|()| ExitCode::SUCCESS)
+    lfgp_policy_node::run(ros_args).map(|()| ExitCode::SUCCESS)
 }

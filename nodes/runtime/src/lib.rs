@@ -14,7 +14,8 @@
 //! - [`qos`]: the contract's QoS profile for every topic;
 //! - [`NodeClock`]: system time, or `/clock` (`rosgraph_msgs/Clock`) under `use_sim_time`;
 //! - [`shutdown_signal`]: SIGINT / SIGTERM for a clean stop;
-//! - [`affinity`]: pinning an actor's threads and processes to one CPU.
+//! - [`affinity`]: pinning an actor's threads and processes to one CPU;
+//! - [`node_main`]: the `main` of every node executable (help, version, exit codes).
 //!
 //! ```no_run
 //! # async fn run() -> Result<(), lfgp_runtime::Error> {
@@ -32,6 +33,7 @@
 pub mod affinity;
 pub mod args;
 pub mod clock;
+mod entry;
 mod error;
 pub mod logging;
 pub mod names;
@@ -42,6 +44,7 @@ pub mod qos;
 
 pub use args::{LogLevel, RosArgs};
 pub use clock::NodeClock;
+pub use entry::{node_main, node_main_with_options};
 pub use error::{Error, Result};
 pub use names::NodeIdentity;
 pub use node::{init_from_env_args, shutdown_signal, DdsConfig, DiscoveryRange, NodeSpec, RosNode, MAX_DOMAIN_ID};

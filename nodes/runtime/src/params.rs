@@ -84,8 +84,8 @@ impl ParamValue {
 
     /// Converts a YAML value to a parameter value, guided by the declared type: an integer is
     /// accepted for a double (as `3` for `3.0`), nothing else is converted.
-    fn from_yaml(yaml: &serde_yaml::Value, declared: &ParamValue) -> std::result::Result<ParamValue, String> {
-        use serde_yaml::Value as Y;
+    fn from_yaml(yaml: &serde_norway::Value, declared: &ParamValue) -> std::result::Result<ParamValue, String> {
+        use serde_norway::Value as Y;
         let number = |v: &Y| -> Option<f64> { v.as_f64().or_else(|| v.as_i64().map(|i| i as f64)) };
         let wrong = || format!("expected {}, found {}", declared.type_name(), describe_yaml(yaml));
         Ok(match (declared, yaml) {
@@ -107,8 +107,8 @@ impl ParamValue {
     }
 }
 
-fn describe_yaml(yaml: &serde_yaml::Value) -> String {
-    use serde_yaml::Value as Y;
+fn describe_yaml(yaml: &serde_norway::Value) -> String {
+    use serde_norway::Value as Y;
     match yaml {
         Y::Null => "nothing".into(),
         Y::Bool(b) => format!("bool {b}"),
@@ -279,15 +279,15 @@ fn file_key_matches(key: &str, node: &NodeIdentity) -> Option<bool> {
     }
 }
 
-fn flatten(prefix: &str, map: &serde_yaml::Mapping, out: &mut Vec<(String, serde_yaml::Value)>) -> std::result::Result<(), String> {
+fn flatten(prefix: &str, map: &serde_norway::Mapping, out: &mut Vec<(String, serde_norway::Value)>) -> std::result::Result<(), String> {
     for (k, v) in map {
         let key = match k {
-            serde_yaml::Value::String(s) => s.clone(),
+            serde_norway::Value::String(s) => s.clone(),
             other => return Err(format!("parameter names must be strings, found {}", describe_yaml(other))),
         };
         let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
         match v {
-            serde_yaml::Value::Mapping(inner) => flatten(&name, inner, out)?,
+            serde_norway::Value::Mapping(inner) => flatten(&name, inner, out)?,
             other => out.push((name, other.clone())),
         }
     }
@@ -314,10 +314,10 @@ impl Params {
                     let origin = format!("-p {name}:={value}");
                     let spec = find(name).ok_or_else(|| unknown(name, &origin))?;
                     // Values are YAML, as in ROS (`-p rate:=20.0`, `-p tasks:="[a, b]"`).
-                    let mut yaml: serde_yaml::Value = serde_yaml::from_str(value).unwrap_or(serde_yaml::Value::String(value.clone()));
-                    if matches!(spec.default, ParamValue::String(_)) && !matches!(yaml, serde_yaml::Value::Sequence(_) | serde_yaml::Value::Mapping(_)) {
+                    let mut yaml: serde_norway::Value = serde_norway::from_str(value).unwrap_or(serde_norway::Value::String(value.clone()));
+                    if matches!(spec.default, ParamValue::String(_)) && !matches!(yaml, serde_norway::Value::Sequence(_) | serde_norway::Value::Mapping(_)) {
                         // `-p variant:=` and `-p name:=true` on a string parameter mean the text itself.
-                        yaml = serde_yaml::Value::String(value.clone());
+                        yaml = serde_norway::Value::String(value.clone());
                     }
                     let parsed = ParamValue::from_yaml(&yaml, &spec.default).map_err(|r| param_error(spec, value, &origin, &r))?;
                     spec.check(&parsed).map_err(|r| param_error(spec, value, &origin, &r))?;
@@ -334,7 +334,7 @@ impl Params {
                             log::debug!("{}: ignoring '{name}' from {origin} (not a parameter of this node)", node.fully_qualified_name());
                             continue;
                         };
-                        let shown = serde_yaml::to_string(&yaml).unwrap_or_default().trim().to_string();
+                        let shown = serde_norway::to_string(&yaml).unwrap_or_default().trim().to_string();
                         let parsed = ParamValue::from_yaml(&yaml, &spec.default).map_err(|r| param_error(spec, &shown, &origin, &r))?;
                         spec.check(&parsed).map_err(|r| param_error(spec, &shown, &origin, &r))?;
                         values.insert(name, parsed);
@@ -421,13 +421,13 @@ impl Params {
 
 /// Reads a ROS 2 parameter file and returns the parameters addressed to this node, each with
 /// whether its section named the node specifically (rather than `/**`). Later sections win.
-pub fn read_params_file(path: &Path, node: &NodeIdentity) -> Result<Vec<(String, serde_yaml::Value, bool)>> {
+pub fn read_params_file(path: &Path, node: &NodeIdentity) -> Result<Vec<(String, serde_norway::Value, bool)>> {
     let file_error = |reason: String| Error::ParamsFile { path: path.to_path_buf(), reason };
     let text = std::fs::read_to_string(path).map_err(|e| file_error(format!("cannot read: {e}")))?;
-    let doc: serde_yaml::Value = serde_yaml::from_str(&text).map_err(|e| file_error(format!("not valid YAML: {e}")))?;
+    let doc: serde_norway::Value = serde_norway::from_str(&text).map_err(|e| file_error(format!("not valid YAML: {e}")))?;
     let top = match doc {
-        serde_yaml::Value::Mapping(m) => m,
-        serde_yaml::Value::Null => return Ok(Vec::new()),
+        serde_norway::Value::Mapping(m) => m,
+        serde_norway::Value::Null => return Ok(Vec::new()),
         other => return Err(file_error(format!("expected a mapping of node names, found {}", describe_yaml(&other)))),
     };
     let mut out = Vec::new();
@@ -493,8 +493,8 @@ mod tests {
 
     #[test]
     fn params_files_use_the_ros2_layout() {
-        let dir = std::env::temp_dir().join(format!("lfgp-params-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir_scratch = lfgp_test_support::scratch("params");
+        let dir = dir_scratch.path().to_path_buf();
         let file = dir.join("p.yaml");
         std::fs::write(
             &file,
@@ -529,5 +529,45 @@ mod tests {
         assert!(p.try_set("gain", ParamValue::Double(3.0)).is_err());
         assert!(p.try_set("gain", ParamValue::Int(1)).is_err());
         assert!(p.try_set("fixed", ParamValue::Int(2)).unwrap_err().contains("read-only"));
+    }
+
+    /// A YAML value in a form that depends on nothing but its meaning.
+    fn canonical(v: &serde_norway::Value) -> String {
+        use serde_norway::Value as Y;
+        match v {
+            Y::Null => "null".into(),
+            Y::Bool(b) => b.to_string(),
+            Y::Number(n) => format!("number {n}"),
+            Y::String(s) => format!("{s:?}"),
+            Y::Sequence(items) => format!("[{}]", items.iter().map(canonical).collect::<Vec<_>>().join(", ")),
+            Y::Mapping(m) => format!("{{{}}}", m.iter().map(|(k, v)| format!("{}: {}", canonical(k), canonical(v))).collect::<Vec<_>>().join(", ")),
+            Y::Tagged(t) => format!("!{} {}", t.tag, canonical(&t.value)),
+        }
+    }
+
+    /// Every shipped params file means what it has always meant: the parameters each node reads
+    /// from it (the reference file was written by the YAML library the files were first read
+    /// with), whatever YAML library reads them now.
+    #[test]
+    fn shipped_params_files_keep_their_meaning() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let mut files: Vec<_> = std::fs::read_dir(root.join("params")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "yaml")).collect();
+        files.sort();
+        let mut text = String::new();
+        for file in &files {
+            for name in ["learner", "sim", "policy", "launch"] {
+                let node = NodeIdentity { namespace: "/actor_1".into(), name: name.into() };
+                for (param, value, specific) in read_params_file(file, &node).unwrap() {
+                    let file = file.file_name().unwrap().to_string_lossy();
+                    text += &format!("{file} {name} {param} = {}{}\n", canonical(&value), if specific { " (named)" } else { "" });
+                }
+            }
+        }
+        let reference = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/params_meaning.txt");
+        if std::env::var_os("LFGP_WRITE_REFERENCE_FILES").is_some() {
+            std::fs::write(&reference, &text).unwrap();
+        }
+        assert_eq!(text, std::fs::read_to_string(&reference).unwrap(), "the parameters read from params/ changed");
+        assert!(text.lines().count() > 500, "{} parameters", text.lines().count());
     }
 }

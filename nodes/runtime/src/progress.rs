@@ -129,6 +129,42 @@ impl Progress {
     }
 }
 
+/// Shows the progress a core library reports ([`lfgp_core::Progress`]): each piece of work it
+/// starts gets a [`Progress`] (a bar on a terminal, a log line every `log_every` elsewhere).
+pub struct Reporter {
+    current: Option<Progress>,
+    log_every: Duration,
+}
+
+impl Reporter {
+    /// A reporter writing a log line every `log_every` when no bar is drawn.
+    pub fn new(log_every: Duration) -> Reporter {
+        Reporter { current: None, log_every }
+    }
+}
+
+impl lfgp_core::Progress for Reporter {
+    fn start(&mut self, what: &str, unit: &str, total: u64) {
+        self.current = Some(Progress::new(what, unit, total).log_every(self.log_every));
+    }
+
+    fn update(&mut self, position: u64, message: &mut dyn FnMut() -> String) {
+        if let Some(progress) = &mut self.current {
+            progress.set(position, message);
+        }
+    }
+
+    fn set_total(&mut self, total: u64) {
+        if let Some(progress) = &mut self.current {
+            progress.set_total(total);
+        }
+    }
+
+    fn finish(&mut self) {
+        self.current = None;
+    }
+}
+
 impl Drop for Progress {
     fn drop(&mut self) {
         self.finish();
@@ -154,6 +190,19 @@ mod tests {
         assert!(p.line().ends_with("/s), updates 40"), "{}", p.line());
         p.set_total(200);
         assert!(p.line().starts_with("env steps 50/200 ("), "{}", p.line());
+    }
+
+    #[test]
+    fn a_reporter_shows_each_piece_of_work_a_core_starts() {
+        use lfgp_core::Progress as _;
+        let mut r = Reporter::new(Duration::from_secs(3600));
+        r.update(3, &mut || unreachable!("no work started"));
+        r.start("expert collection", "pairs", 10);
+        r.update(4, &mut || "ok".into());
+        r.set_total(20);
+        assert!(r.current.as_ref().unwrap().line().starts_with("expert collection 4/20 ("));
+        r.finish();
+        assert!(r.current.is_none());
     }
 
     #[test]

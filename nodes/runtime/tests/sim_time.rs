@@ -8,11 +8,12 @@ use std::time::{Duration, Instant};
 
 #[tokio::test(flavor = "current_thread")]
 async fn sim_time_follows_rosgraph_clock() {
-    let context = DdsConfig { domain_id: 81, range: DiscoveryRange::Localhost }.context().unwrap();
+    let domain_id = lfgp_test_support::domain();
+    let context = DdsConfig { domain_id, range: DiscoveryRange::Localhost }.context().unwrap();
     let (_, args) = RosArgs::split(["--ros-args", "-p", "use_sim_time:=true"]).unwrap();
     let follower = RosNode::start(&context, NodeSpec::new("follower", Vec::new()), args).unwrap();
     // The clock source is another participant, as a simulator in another process would be.
-    let source_context = DdsConfig { domain_id: 81, range: DiscoveryRange::Localhost }.context().unwrap();
+    let source_context = DdsConfig { domain_id, range: DiscoveryRange::Localhost }.context().unwrap();
     let mut source = RosNode::start(&source_context, NodeSpec::new("clock_source", Vec::new()), RosArgs::default()).unwrap();
     let wall = RosNode::start(&context, NodeSpec::new("wall", Vec::new()), RosArgs::default()).unwrap();
     let clock = source.publisher::<Clock>("/clock", qos::clock()).unwrap();

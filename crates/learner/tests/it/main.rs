@@ -1,0 +1,8 @@
+//! Integration tests of the learning core: gradients, losses, the optimizer, exact resume.
+//! One test binary for the crate (each module was its own binary before): the build links
+//! the crate and its dependencies once.
+
+mod gradients;
+mod losses;
+mod optimizer;
+mod resume;

@@ -1,0 +1,34 @@
+//! `lfgp-policy` owns the multitask actor (a policy head per task, tanh-squashed Gaussian,
+//! deterministic `tanh(mean)` in evaluation) and every intention scheduler of the paper
+//! (weighted random, weighted random + handcrafted, learned Q-table, conditional, fixed,
+//! recycle; 45-step period), as a library that knows nothing of ROS: [`PolicyActor`] acts, the
+//! schedulers pick the intention, [`MainTaskReward`] gives the learned scheduler its rewards. The
+//! `lfgp-policy-node` crate is its ROS 2 adapter (`policy_node`).
+//!
+//! Networks (candle, CPU by default; the `cuda` feature adds candle's CUDA backend):
+//! - [`MultitaskActorCritic`]: LfGP's shared trunk, per-task policy heads and twin Q heads;
+//! - [`DacNets`]: the single-task DAC baseline's separate policy and Q networks;
+//! - [`SquashedGaussian`]: the tanh-squashed Gaussian both output;
+//! - [`Noise`]: the seeded, checkpointable host RNG every stochastic draw comes from.
+#![warn(missing_docs)]
+
+mod actor;
+mod actor_critic;
+mod dac_nets;
+mod device;
+mod layers;
+mod noise;
+mod main_task_reward;
+mod squashed_gaussian;
+pub mod obs_norm;
+pub mod schedulers;
+
+pub use actor::{ActorLayout, PolicyActor, check_single_task_scheduler};
+pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
+pub use dac_nets::{DacNets, DacNetsConfig};
+pub use device::select_device;
+pub use layers::{Activation, HostFloat, HostMat, Linear, Mlp, Weights, add_row, host_matmul, mul_row, tanh, tanh_f32_in_place};
+pub use main_task_reward::MainTaskReward;
+pub use noise::{Noise, NoiseState};
+pub use obs_norm::ObsNormalizer;
+pub use squashed_gaussian::{MIN_STD, SquashedGaussian, SquashedSample, softplus};

@@ -1,0 +1,197 @@
+//! The command line of expert data collection, shared by `lfgp expert` and the `teleop_expert`
+//! executable: what to collect ([`ExpertArgs`]), who demonstrates, where it runs (in process or
+//! against a live environment over DDS), and how the bag is written (compression, splits).
+//! [`run`] does the whole collection and prints its summary.
+
+use lfgp_expert::collect::{collect_with, Collection, CollectionSummary};
+use lfgp_expert::guide::{Demonstrator, Protocol};
+use crate::ros_env::{collect_live, LiveOptions};
+use lfgp_expert::scripted::ScriptedDemonstrator;
+use anyhow::{bail, Result};
+use lfgp_bags::{Compression, WriterOptions};
+use lfgp_runtime::RosArgs;
+use lfgp_runtime::progress::Reporter;
+use lfgp_sim::Task;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Options of an expert data collection.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExpertArgs {
+    /// The main task; its whole task list is demonstrated (stack, unstack_stack, bring, insert, lift, reach, move_object).
+    #[arg(long, default_value = "stack")]
+    pub main_task: String,
+    /// Pairs per task: in the reference protocol 80 % regular pairs and 20 % extra final pairs (800 + 200 by default).
+    #[arg(long, default_value_t = 1000)]
+    pub pairs_per_task: usize,
+    /// Extra final pairs per task (reference protocol); default 20 % of --pairs-per-task.
+    #[arg(long)]
+    pub extra_final_pairs: Option<usize>,
+    /// reference: reset between intentions, successful episodes only; free-play: tasks chained in long episodes.
+    #[arg(long, default_value = "reference", value_parser = ["reference", "free-play"])]
+    pub protocol: String,
+    /// Steps per free-play episode.
+    #[arg(long, default_value_t = lfgp_expert::guide::FREE_PLAY_EPISODE)]
+    pub free_play_steps: u32,
+    /// Action noise of the experts (standard deviation, 0 for none).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f32,
+    /// Seed of task draws, resets and expert noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this many episodes even if some task lacks data.
+    #[arg(long, default_value_t = 100_000)]
+    pub max_episodes: u64,
+    /// The bag directory to create (must not exist).
+    #[arg(long)]
+    pub out: std::path::PathBuf,
+    /// Drive a running environment over DDS (sim_node or a robot driver in the namespace given
+    /// by `--ros-args -r __ns:=...`) instead of simulating in process; the bag records what
+    /// crossed the wire. The `teleop_expert` executable always does.
+    #[arg(long)]
+    pub live: bool,
+    /// Live: how long to wait for the environment to appear, to answer a reset or a command (s).
+    #[arg(long, default_value_t = 20.0)]
+    pub live_timeout_s: f64,
+    /// How the bag is written: compression and splits.
+    #[command(flatten)]
+    pub bag: BagWriteArgs,
+    /// Keyboard teleop: you are the expert, at this terminal (keys: a/d x, w/s y, r/f z, space
+    /// gripper, q quit; see the README). Needs an interactive terminal; steps run at 20 Hz.
+    #[arg(long)]
+    pub teleop: bool,
+    /// With --teleop: prompt only these tasks of the main task's list, comma-separated (e.g.
+    /// `--tasks reach,close_gripper`); all of them by default.
+    #[arg(long, value_delimiter = ',')]
+    pub tasks: Vec<String>,
+}
+
+/// The bag writer's flags shared by every command that writes a bag (`lfgp expert`,
+/// `teleop_expert`, `lfgp bag record`): chunk compression and file splits.
+#[derive(Clone, Debug, clap::Args)]
+pub struct BagWriteArgs {
+    /// Start the next bag file once the current one has this many megabytes (10^6 bytes).
+    #[arg(long)]
+    pub split_size_mb: Option<f64>,
+    /// Start the next bag file once it spans this many seconds of log time.
+    #[arg(long)]
+    pub split_duration_s: Option<f64>,
+    /// Chunk compression of the bag.
+    #[arg(long, default_value = "zstd", value_parser = ["zstd", "lz4", "none"])]
+    pub compression: String,
+}
+
+impl BagWriteArgs {
+    /// The bag writer's compression and split settings.
+    pub fn writer_options(&self) -> Result<WriterOptions> {
+        let compression = match self.compression.as_str() {
+            "zstd" => Compression::Zstd,
+            "lz4" => Compression::Lz4,
+            "none" => Compression::None,
+            other => bail!("unknown compression '{other}' (zstd, lz4 or none)"),
+        };
+        let mut options = WriterOptions::default().compression(compression);
+        if let Some(mb) = self.split_size_mb {
+            if !(mb.is_finite() && mb > 0.0) {
+                bail!("--split-size-mb must be a positive number, not {mb}");
+            }
+            options = options.split_bytes((mb * 1e6) as u64);
+        }
+        if let Some(s) = self.split_duration_s {
+            if !(s.is_finite() && s > 0.0) {
+                bail!("--split-duration-s must be a positive number, not {s}");
+            }
+            options = options.split_duration_ns((s * 1e9) as u64);
+        }
+        Ok(options)
+    }
+}
+
+impl ExpertArgs {
+    /// The main task, refusing auxiliary ones.
+    pub fn main_task(&self) -> Result<Task> {
+        let Some(main) = Task::from_name(&self.main_task) else { bail!("unknown main task '{}'", self.main_task) };
+        if matches!(main, Task::OpenGripper | Task::CloseGripper | Task::Unstack) {
+            bail!("'{}' is an auxiliary task; choose a main task such as stack, bring, insert or unstack_stack", self.main_task);
+        }
+        Ok(main)
+    }
+
+    /// The protocol with its sizes.
+    pub fn protocol(&self) -> Protocol {
+        match self.protocol.as_str() {
+            "reference" => {
+                let extra = self.extra_final_pairs.unwrap_or(self.pairs_per_task / 5);
+                Protocol::Reference { regular_pairs: self.pairs_per_task.saturating_sub(extra), extra_final_pairs: extra }
+            }
+            _ => Protocol::FreePlay { pairs_per_task: self.pairs_per_task, episode_steps: self.free_play_steps },
+        }
+    }
+
+    /// The tasks `--tasks` names (empty: all of the main task's list); only with `--teleop`.
+    pub fn prompted_tasks(&self) -> Result<Vec<Task>> {
+        if !self.tasks.is_empty() && !self.teleop {
+            bail!("--tasks applies to keyboard teleop (--teleop) only");
+        }
+        self.tasks.iter().map(|name| Task::from_name(name).ok_or_else(|| anyhow::anyhow!("unknown task '{name}' in --tasks"))).collect()
+    }
+
+    /// The live environment's patience.
+    pub fn live_options(&self) -> Result<LiveOptions> {
+        if !(self.live_timeout_s.is_finite() && self.live_timeout_s > 0.0) {
+            bail!("--live-timeout-s must be a positive number, not {}", self.live_timeout_s);
+        }
+        Ok(LiveOptions { timeout: Duration::from_secs_f64(self.live_timeout_s), ..LiveOptions::default() })
+    }
+
+    /// Who demonstrates: the scripted experts.
+    pub fn demonstrator(&self) -> Result<Box<dyn Demonstrator>> {
+        if !(self.noise.is_finite() && self.noise >= 0.0) {
+            bail!("--noise must be a non-negative number, not {}", self.noise);
+        }
+        Ok(Box::new(ScriptedDemonstrator::new(self.noise, self.seed)))
+    }
+}
+
+/// Sets the returned flag on SIGINT or SIGTERM (from a thread of its own), so a collection
+/// stops after the current episode and finishes its bag.
+pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    std::thread::Builder::new().name("signals".into()).spawn(move || {
+        if let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() {
+            rt.block_on(lfgp_runtime::shutdown_signal());
+            flag.store(true, Ordering::Relaxed);
+        }
+    })?;
+    Ok(stop)
+}
+
+/// Runs a whole collection (in process, or live with `args.live`), prints per-task counts on
+/// stderr and a last `expert key=value ...` line on stdout.
+pub fn run(args: &ExpertArgs, ros_args: RosArgs) -> Result<CollectionSummary> {
+    let main = args.main_task()?;
+    let prompted = args.prompted_tasks()?;
+    let options = args.bag.writer_options()?;
+    let live = args.live_options()?;
+    let mut demonstrator = args.demonstrator()?;
+    let stop = stop_on_signals()?;
+    let collection = Collection { main, protocol: args.protocol(), out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
+    let summary = if args.teleop && args.live {
+        crate::teleop::teleop_live(&collection, options, ros_args, live, &prompted)?
+    } else if args.teleop {
+        crate::teleop::teleop(&collection, options, &prompted)?
+    } else if args.live {
+        collect_live(&collection, options, ros_args, live, demonstrator.as_mut())?
+    } else {
+        collect_with(&collection, options, demonstrator.as_mut(), &mut Reporter::new(Duration::from_secs(2)))?
+    };
+    let p = &summary.progress;
+    for (task, (regular, extra)) in summary.tasks.iter().zip(&p.pairs) {
+        eprintln!("  {:<14} {regular} regular + {extra} final pairs", task.name());
+    }
+    eprintln!("{} episodes ({} kept), {} steps, {} messages in {:.1} s → {}", p.episodes, p.kept, p.steps, summary.messages, summary.seconds, args.out.display());
+    println!("expert episodes={} kept={} steps={} messages={} seconds={:.1}", p.episodes, p.kept, p.steps, summary.messages, summary.seconds);
+    Ok(summary)
+}
