@@ -22,10 +22,7 @@ struct Source {
 
 fn sorted_files(dir: &Path, ext: &str) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = match std::fs::read_dir(dir) {
-        Ok(entries) => entries
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == ext))
-            .collect(),
+        Ok(entries) => entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == ext)).collect(),
         Err(_) => Vec::new(),
     };
     files.sort();
@@ -46,10 +43,10 @@ fn or_die<T>(r: Result<T, idl::ParseError>) -> T {
 }
 
 const RUST_KEYWORDS: &[&str] = &[
-    "as", "break", "const", "continue", "else", "enum", "extern", "false", "fn", "for", "if", "impl", "in", "let",
-    "loop", "match", "mod", "move", "mut", "pub", "ref", "return", "static", "struct", "trait", "true", "type",
-    "unsafe", "use", "where", "while", "async", "await", "dyn", "abstract", "become", "box", "do", "final", "macro",
-    "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "gen",
+    "as", "break", "const", "continue", "else", "enum", "extern", "false", "fn", "for", "if", "impl", "in", "let", "loop", "match", "mod",
+    "move", "mut", "pub", "ref", "return", "static", "struct", "trait", "true", "type", "unsafe", "use", "where", "while", "async",
+    "await", "dyn", "abstract", "become", "box", "do", "final", "macro", "override", "priv", "typeof", "unsized", "virtual", "yield",
+    "try", "gen",
 ];
 
 fn rust_field_name(name: &str) -> (String, Option<&str>) {
@@ -287,7 +284,11 @@ fn main() {
             if kind == "srv" {
                 for srv in services.iter().filter(|s| &s.package == package) {
                     let n = &srv.name;
-                    writeln!(out, "/// The `{package}/srv/{n}` service type.\n#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]\npub struct {n};").unwrap();
+                    writeln!(
+                        out,
+                        "/// The `{package}/srv/{n}` service type.\n#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]\npub struct {n};"
+                    )
+                    .unwrap();
                     writeln!(out, "impl crate::RosService for {n} {{\n    type Request = {n}Request;\n    type Response = {n}Response;\n    const TYPE_NAME: &'static str = \"{package}/srv/{n}\";\n}}\n").unwrap();
                 }
             }
@@ -315,7 +316,14 @@ fn main() {
     writeln!(out, "/// Every service compiled into this crate: (`pkg/srv/Name`, request, response).").unwrap();
     writeln!(out, "pub static SERVICES: &[(&str, &str, &str)] = &[").unwrap();
     for srv in &services {
-        writeln!(out, "    ({:?}, {:?}, {:?}),", format!("{}/srv/{}", srv.package, srv.name), srv.request.full_name(), srv.response.full_name()).unwrap();
+        writeln!(
+            out,
+            "    ({:?}, {:?}, {:?}),",
+            format!("{}/srv/{}", srv.package, srv.name),
+            srv.request.full_name(),
+            srv.response.full_name()
+        )
+        .unwrap();
     }
     writeln!(out, "];").unwrap();
 

@@ -2,7 +2,7 @@
 //! a 4-byte encapsulation header (`00 01 00 00` = CDR little endian) followed by the body,
 //! aligned from the first byte after the header, with no trailing padding.
 
-use crate::{Error, RosMessage, Result};
+use crate::{Error, Result, RosMessage};
 use byteorder::{BigEndian, LittleEndian};
 
 /// The encapsulation header of a little-endian plain-CDR payload.

@@ -310,9 +310,7 @@ fn parse_field_type(text: &str, package: &str) -> Result<FieldType, String> {
     let (base_text, array) = match text.find('[') {
         None => (text, ArrayKind::Single),
         Some(open) => {
-            let inner = text[open + 1..]
-                .strip_suffix(']')
-                .ok_or_else(|| format!("unterminated array in '{text}'"))?;
+            let inner = text[open + 1..].strip_suffix(']').ok_or_else(|| format!("unterminated array in '{text}'"))?;
             let array = if inner.is_empty() {
                 ArrayKind::Unbounded
             } else if let Some(n) = inner.strip_prefix("<=") {
@@ -343,7 +341,8 @@ pub fn parse_message(package: &str, kind: &str, name: &str, text: &str) -> Resul
         if line.is_empty() {
             continue;
         }
-        let (type_text, rest) = line.split_once(char::is_whitespace).ok_or_else(|| err(format!("expected '<type> <name>', found '{line}'")))?;
+        let (type_text, rest) =
+            line.split_once(char::is_whitespace).ok_or_else(|| err(format!("expected '<type> <name>', found '{line}'")))?;
         let rest = rest.trim_start();
         let ty = parse_field_type(type_text, package).map_err(err)?;
         // A constant is `TYPE NAME=VALUE`; the name may be followed by spaces before '='.

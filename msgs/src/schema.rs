@@ -4,7 +4,7 @@
 //! 80 `=` and a `MSG: pkg/Name` line.
 
 use crate::idl::{BaseType, MessageSpec};
-use crate::{registry, Result};
+use crate::{Result, registry};
 use std::collections::BTreeSet;
 
 const SEPARATOR: &str = "================================================================================";

@@ -3,7 +3,7 @@
 //! descriptions (sorted by name), with default values left out and comments ignored.
 
 use crate::idl::{ArrayKind, BaseType, MessageSpec};
-use crate::{registry, Result};
+use crate::{Result, registry};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

@@ -125,7 +125,8 @@ fn check_fields(file: &Path, offset: Option<u64>, info: &serde_norway::Value, wh
             return Err(rule(file, offset, format!("{what}: topic {name} lacks {}", missing.join(", "))));
         }
     }
-    let meta: BagMetadata = serde_norway::from_value(info.clone()).map_err(|e| rule(file, offset, format!("{what} does not parse: {e}")))?;
+    let meta: BagMetadata =
+        serde_norway::from_value(info.clone()).map_err(|e| rule(file, offset, format!("{what} does not parse: {e}")))?;
     for t in &meta.topics_with_message_count {
         let tm = &t.topic_metadata;
         if tm.serialization_format != "cdr" {

@@ -260,16 +260,27 @@ mod tests {
         custom.insert("lfgp.protocol".to_string(), "reference".to_string());
         let mut m = BagMetadata::empty(custom);
         let topics = [
-            ("/lfgp/observation", "lfgp_msgs/msg/Observation", Qos::reliable(100), "RIHS01_0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef"),
+            (
+                "/lfgp/observation",
+                "lfgp_msgs/msg/Observation",
+                Qos::reliable(100),
+                "RIHS01_0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef",
+            ),
             ("/lfgp/intention", "lfgp_msgs/msg/Intention", Qos::reliable(1).transient_local(), ""),
         ];
         for (i, (name, ty, qos, hash)) in topics.into_iter().enumerate() {
-            m.topics_with_message_count.push(TopicWithCount { topic_metadata: TopicMetadata::new(name, ty, qos, hash), message_count: 10 + i as u64 });
+            m.topics_with_message_count
+                .push(TopicWithCount { topic_metadata: TopicMetadata::new(name, ty, qos, hash), message_count: 10 + i as u64 });
         }
         for (i, start) in [1_700_000_000_000_000_000i64, 1_700_000_005_000_000_000].into_iter().enumerate() {
             let path = format!("demo_{i}.mcap");
             m.relative_file_paths.push(path.clone());
-            m.files.push(FileInformation { path, starting_time: Timestamp { nanoseconds_since_epoch: start }, duration: Nanoseconds { nanoseconds: 4_950_000_000 }, message_count: 7 + i as u64 });
+            m.files.push(FileInformation {
+                path,
+                starting_time: Timestamp { nanoseconds_since_epoch: start },
+                duration: Nanoseconds { nanoseconds: 4_950_000_000 },
+                message_count: 7 + i as u64,
+            });
         }
         m.update_totals();
         m

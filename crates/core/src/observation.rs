@@ -127,9 +127,13 @@ mod tests {
         let msg_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../msgs/msg");
         let field = |file: &str, name: &str| -> usize {
             let text = std::fs::read_to_string(msg_dir.join(file)).unwrap();
-            let line = text.lines().find(|l| l.split_whitespace().nth(1) == Some(name)).unwrap_or_else(|| panic!("{file} has no field {name}"));
+            let line =
+                text.lines().find(|l| l.split_whitespace().nth(1) == Some(name)).unwrap_or_else(|| panic!("{file} has no field {name}"));
             let ty = line.split_whitespace().next().unwrap();
-            ty.trim_start_matches("float32[").trim_end_matches(']').parse().unwrap_or_else(|_| panic!("{file}: {ty} is not a fixed float32 array"))
+            ty.trim_start_matches("float32[")
+                .trim_end_matches(']')
+                .parse()
+                .unwrap_or_else(|_| panic!("{file}: {ty} is not a fixed float32 array"))
         };
         assert_eq!(field("Observation.msg", "state"), OBS_DIM);
         assert_eq!(field("Command.msg", "action"), crate::ACTION_DIM);

@@ -96,7 +96,6 @@ pub fn unstack_stack_expert_tasks() -> Vec<Task> {
     tasks
 }
 
-
 /// The main tasks a run, a node or a params file may name: the paper's four and three small ones.
 pub const MAIN_TASKS: [Task; 7] = [Task::Stack, Task::UnstackStack, Task::Bring, Task::Insert, Task::Lift, Task::Reach, Task::MoveObject];
 

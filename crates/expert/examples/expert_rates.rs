@@ -5,7 +5,7 @@
 //! `cargo run --release -p lfgp-expert --example expert_rates [-- EPISODES [FIRST_SEED]]`
 
 use anyhow::Context;
-use lfgp_expert::evaluation::{run_episodes, EpisodeProtocol};
+use lfgp_expert::evaluation::{EpisodeProtocol, run_episodes};
 use lfgp_sim::Task;
 use std::time::Instant;
 
@@ -38,7 +38,8 @@ fn main() -> anyhow::Result<()> {
             if k == 0 {
                 let steps: Vec<u32> = outcomes.iter().filter_map(|o| o.success_step).collect();
                 mean_steps = steps.iter().sum::<u32>() as f64 / steps.len().max(1) as f64;
-                let failed: Vec<u64> = outcomes.iter().enumerate().filter(|(_, o)| !o.success).map(|(i, _)| first_seed + i as u64).collect();
+                let failed: Vec<u64> =
+                    outcomes.iter().enumerate().filter(|(_, o)| !o.success).map(|(i, _)| first_seed + i as u64).collect();
                 if !failed.is_empty() {
                     eprintln!("{task}: failed seeds (noise 0) {failed:?}");
                 }

@@ -5,11 +5,11 @@
 
 use crate::guide::{Environment, IntentionEvent, Outcome, Sink, Transition};
 use lfgp_bags::{BagWriter, Qos, WriterOptions};
+use lfgp_core::progress::{NoProgress, Progress};
 use lfgp_msgs::builtin_interfaces::msg::Time;
 use lfgp_msgs::msg::{Command, Intention, Observation, StepId, TaskStatus};
 use lfgp_msgs::std_msgs::msg::Header;
-use lfgp_sim::{PlayEnv, ResetVariant, Task, OBS_DIM};
-use lfgp_core::progress::{NoProgress, Progress};
+use lfgp_sim::{OBS_DIM, PlayEnv, ResetVariant, Task};
 use std::path::Path;
 
 /// The simulator, in process, as the guide's environment.
@@ -51,14 +51,31 @@ fn stamp(ns: u64) -> Time {
 
 impl BagSink {
     /// Creates the bag directory `dir` (which must not exist) for a collection.
-    pub fn create(dir: &Path, main: Task, guide_tasks: Vec<Task>, env_tasks: Vec<Task>, protocol: &str, seed: u64, env: &str) -> anyhow::Result<BagSink> {
+    pub fn create(
+        dir: &Path,
+        main: Task,
+        guide_tasks: Vec<Task>,
+        env_tasks: Vec<Task>,
+        protocol: &str,
+        seed: u64,
+        env: &str,
+    ) -> anyhow::Result<BagSink> {
         Self::create_with(dir, main, guide_tasks, env_tasks, protocol, seed, env, WriterOptions::default())
     }
 
     /// Like [`BagSink::create`], with the writer's compression and split settings from `base`
     /// (its `custom_data` gains the collection's entries).
     #[allow(clippy::too_many_arguments)]
-    pub fn create_with(dir: &Path, main: Task, guide_tasks: Vec<Task>, env_tasks: Vec<Task>, protocol: &str, seed: u64, env: &str, base: WriterOptions) -> anyhow::Result<BagSink> {
+    pub fn create_with(
+        dir: &Path,
+        main: Task,
+        guide_tasks: Vec<Task>,
+        env_tasks: Vec<Task>,
+        protocol: &str,
+        seed: u64,
+        env: &str,
+        base: WriterOptions,
+    ) -> anyhow::Result<BagSink> {
         let options = base
             .custom("environment", "lfgp_panda_play_insert_tray")
             .custom("main_task", main.name())
@@ -102,7 +119,13 @@ impl BagSink {
 }
 
 impl Sink for BagSink {
-    fn episode(&mut self, _seed: u64, _variant: ResetVariant, intentions: &[IntentionEvent], transitions: &[Transition]) -> anyhow::Result<()> {
+    fn episode(
+        &mut self,
+        _seed: u64,
+        _variant: ResetVariant,
+        intentions: &[IntentionEvent],
+        transitions: &[Transition],
+    ) -> anyhow::Result<()> {
         let Some(first) = transitions.first() else { return Ok(()) };
         // Recorded episodes are numbered densely so every (env, episode) in the bag is one episode.
         let episode = self.episodes;
@@ -130,10 +153,22 @@ impl Sink for BagSink {
                 };
                 self.writer.write("/lfgp/intention", &msg, t, t)?;
             }
-            let command = Command { header: self.header(t + 1_000), id: self.id(episode, tr.step), action: tr.action, task: tr.task.name().into(), source: tr.source.clone() };
+            let command = Command {
+                header: self.header(t + 1_000),
+                id: self.id(episode, tr.step),
+                action: tr.action,
+                task: tr.task.name().into(),
+                source: tr.source.clone(),
+            };
             self.writer.write("/lfgp/command", &command, t + 1_000, t + 1_000)?;
             let next_t = t + STEP_NS;
-            let status = TaskStatus { header: self.header(next_t), id: self.id(episode, tr.step + 1), tasks: self.env_tasks.clone(), success: tr.success.clone(), reward: tr.reward.clone() };
+            let status = TaskStatus {
+                header: self.header(next_t),
+                id: self.id(episode, tr.step + 1),
+                tasks: self.env_tasks.clone(),
+                success: tr.success.clone(),
+                reward: tr.reward.clone(),
+            };
             self.writer.write("/lfgp/task_status", &status, next_t, next_t)?;
             // The observation after the step (the next transition's observation, when it continues).
             self.observation(episode, tr.step + 1, &tr.next_observation, next_t)?;
@@ -196,9 +231,15 @@ pub fn collect(c: &Collection, demonstrator: &mut dyn crate::guide::Demonstrator
 
 /// Like [`collect`], with the bag writer's compression and split settings from `options`, and
 /// the collection's progress reported to `progress`.
-pub fn collect_with(c: &Collection, options: WriterOptions, demonstrator: &mut dyn crate::guide::Demonstrator, progress: &mut dyn Progress) -> anyhow::Result<CollectionSummary> {
+pub fn collect_with(
+    c: &Collection,
+    options: WriterOptions,
+    demonstrator: &mut dyn crate::guide::Demonstrator,
+    progress: &mut dyn Progress,
+) -> anyhow::Result<CollectionSummary> {
     use crate::guide::Guide;
-    let tasks = if c.main == Task::UnstackStack { lfgp_core::tasks::unstack_stack_expert_tasks() } else { lfgp_core::tasks::task_list(c.main) };
+    let tasks =
+        if c.main == Task::UnstackStack { lfgp_core::tasks::unstack_stack_expert_tasks() } else { lfgp_core::tasks::task_list(c.main) };
     let guide_tasks = lfgp_core::tasks::task_list(c.main);
     let cfg = lfgp_sim::EnvConfig { tasks: tasks.clone(), ..lfgp_sim::EnvConfig::default() };
     let mut env = PlayEnv::new(cfg, c.seed)?;

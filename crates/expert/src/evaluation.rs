@@ -2,7 +2,7 @@
 //! section 7) and success-rate measurement: one task per episode from a fresh reset, 90 steps
 //! (120 for Unstack-Stack), success = the environment's latched success of that task.
 
-use crate::experts::{expert_for, Expert};
+use crate::experts::{Expert, expert_for};
 use lfgp_sim::tasks::{task_list, unstack_stack_expert_tasks};
 use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, Task};
 
@@ -34,7 +34,9 @@ impl EpisodeProtocol {
         let (variant, env_tasks) = match task {
             Task::UnstackStack | Task::Unstack => (ResetVariant::UnstackStack, unstack_stack_expert_tasks()),
             Task::Stack | Task::Bring | Task::Insert => (ResetVariant::Default, task_list(task)),
-            Task::OpenGripper | Task::CloseGripper | Task::Lift | Task::Reach | Task::MoveObject => (ResetVariant::Default, task_list(Task::Stack)),
+            Task::OpenGripper | Task::CloseGripper | Task::Lift | Task::Reach | Task::MoveObject => {
+                (ResetVariant::Default, task_list(Task::Stack))
+            }
         };
         let steps = if task == Task::UnstackStack { UNSTACK_STACK_EPISODE_STEPS } else { EPISODE_STEPS };
         EpisodeProtocol { task, steps, variant, env_tasks }

@@ -13,7 +13,7 @@
 //! The guide is pure: the environment and the expert come in through traits, so the same code
 //! collects in-process, through ROS topics, or with a person at the keyboard.
 
-use lfgp_sim::{ResetVariant, Task, OBS_DIM};
+use lfgp_sim::{OBS_DIM, ResetVariant, Task};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -103,7 +103,13 @@ pub struct IntentionEvent {
 /// Where kept data go.
 pub trait Sink {
     /// A kept episode (or, in free play, a finished one), in order: its intentions and transitions.
-    fn episode(&mut self, seed: u64, variant: ResetVariant, intentions: &[IntentionEvent], transitions: &[Transition]) -> anyhow::Result<()>;
+    fn episode(
+        &mut self,
+        seed: u64,
+        variant: ResetVariant,
+        intentions: &[IntentionEvent],
+        transitions: &[Transition],
+    ) -> anyhow::Result<()>;
 }
 
 /// Which protocol, with its sizes.
@@ -222,9 +228,10 @@ impl Guide {
     pub fn completion(&self) -> (u64, u64) {
         let pairs = &self.progress.pairs;
         let (done, per_task) = match self.protocol {
-            Protocol::Reference { regular_pairs, extra_final_pairs } => {
-                (pairs.iter().map(|(r, e)| r.min(&regular_pairs) + e.min(&extra_final_pairs)).sum::<usize>(), regular_pairs + extra_final_pairs)
-            }
+            Protocol::Reference { regular_pairs, extra_final_pairs } => (
+                pairs.iter().map(|(r, e)| r.min(&regular_pairs) + e.min(&extra_final_pairs)).sum::<usize>(),
+                regular_pairs + extra_final_pairs,
+            ),
             Protocol::FreePlay { pairs_per_task, .. } => (pairs.iter().map(|(r, _)| *r.min(&pairs_per_task)).sum(), pairs_per_task),
         };
         (done as u64, (per_task * pairs.len()) as u64)
@@ -252,13 +259,17 @@ impl Guide {
     }
 
     fn reference_episode(&mut self, env: &mut dyn Environment, expert: &mut dyn Demonstrator, sink: &mut dyn Sink) -> anyhow::Result<()> {
-        let Protocol::Reference { regular_pairs, extra_final_pairs } = self.protocol else { unreachable!("called for the reference protocol") };
+        let Protocol::Reference { regular_pairs, extra_final_pairs } = self.protocol else {
+            unreachable!("called for the reference protocol")
+        };
         // Draw uniformly among the tasks that still need data (the reference draws among all and
         // then has nothing to store for a full task: same distribution over useful episodes).
-        let needy: Vec<usize> = (0..self.tasks.len()).filter(|i| {
-            let (r, e) = self.progress.pairs[*i];
-            r < regular_pairs || e < extra_final_pairs
-        }).collect();
+        let needy: Vec<usize> = (0..self.tasks.len())
+            .filter(|i| {
+                let (r, e) = self.progress.pairs[*i];
+                r < regular_pairs || e < extra_final_pairs
+            })
+            .collect();
         if needy.is_empty() {
             return Ok(());
         }
@@ -278,7 +289,11 @@ impl Guide {
             Task::OpenGripper => {
                 // main with p = 0.5, every other task (Open included) sharing the rest.
                 let others = self.tasks.len() - 1;
-                let draw = if self.rng.random_bool(0.5) { self.main } else { self.tasks.iter().copied().filter(|t| *t != self.main).nth(self.rng.random_range(0..others)).unwrap_or(self.main) };
+                let draw = if self.rng.random_bool(0.5) {
+                    self.main
+                } else {
+                    self.tasks.iter().copied().filter(|t| *t != self.main).nth(self.rng.random_range(0..others)).unwrap_or(self.main)
+                };
                 (draw, open_prephase_steps(self.main), draw == Task::OpenGripper)
             }
             Task::CloseGripper => (close_prephase_task(self.main), CLOSE_PREPHASE_STEPS, true),
@@ -305,7 +320,17 @@ impl Guide {
             let done = active == task && Self::success_of(&env_tasks, &outcome.success, task);
             let in_pre = step < pre_steps;
             if !in_pre || keep_pre {
-                transitions.push(Transition { episode, step, observation: obs, action, next_observation: next, task, source, success: outcome.success, reward: outcome.reward });
+                transitions.push(Transition {
+                    episode,
+                    step,
+                    observation: obs,
+                    action,
+                    next_observation: next,
+                    task,
+                    source,
+                    success: outcome.success,
+                    reward: outcome.reward,
+                });
             }
             obs = next;
             // Success counts only while the task's own expert acts.
@@ -364,7 +389,17 @@ impl Guide {
             let outcome = env.step_labelled(action, task, &expert.source())?;
             self.progress.steps += 1;
             let next = outcome.observation;
-            transitions.push(Transition { episode, step, observation: obs, action, next_observation: next, task, source: expert.source(), success: outcome.success, reward: outcome.reward });
+            transitions.push(Transition {
+                episode,
+                step,
+                observation: obs,
+                action,
+                next_observation: next,
+                task,
+                source: expert.source(),
+                success: outcome.success,
+                reward: outcome.reward,
+            });
             self.progress.pairs[index].0 += 1;
             obs = next;
         }

@@ -22,10 +22,10 @@ pub mod experts;
 pub mod guide;
 pub mod motion;
 pub mod planning;
-pub mod scripted;
 pub mod scene_view;
+pub mod scripted;
 pub mod skills;
 
-pub use evaluation::{measure_success, EpisodeOutcome, EpisodeProtocol};
-pub use experts::{expert_for, ActionNoise, Expert, NoisyExpert, SkillExpert, SkillPolicy};
+pub use evaluation::{EpisodeOutcome, EpisodeProtocol, measure_success};
+pub use experts::{ActionNoise, Expert, NoisyExpert, SkillExpert, SkillPolicy, expert_for};
 pub use scene_view::{Block, Observation, SceneView};

@@ -2,8 +2,8 @@
 //! block, how to push a block out of the way when they cannot, and where a block can be put down
 //! (clear of the other block, of the slots and of the sloped walls).
 
-use crate::motion::{pad_sweep, FINGER_TRAVEL, PAD_HALF_WIDTH, PAD_DEPTH_BELOW_TOOL};
-use crate::scene_view::{distance2, Block, BlockView, Footprint, SceneView, Vec2};
+use crate::motion::{FINGER_TRAVEL, PAD_DEPTH_BELOW_TOOL, PAD_HALF_WIDTH, pad_sweep};
+use crate::scene_view::{Block, BlockView, Footprint, SceneView, Vec2, distance2};
 use crate::skills::Push;
 use lfgp_sim::scene::{EE_LIMITS, SLOT_CENTRES, SLOT_SIDE, TRAY_CENTRE, TRAY_FLOOR_HALF};
 
@@ -60,7 +60,8 @@ fn pads_bear_on(block: &BlockView, dx: f64) -> bool {
     let centre = block.xy();
     [1.0, -1.0].iter().all(|side| {
         let extreme = outline.points.iter().map(|p| (p[1] - centre[1]) * side).fold(f64::MIN, f64::max);
-        let xs: Vec<f64> = outline.points.iter().filter(|p| (p[1] - centre[1]) * side > extreme - CONTACT_BAND).map(|p| p[0] - centre[0]).collect();
+        let xs: Vec<f64> =
+            outline.points.iter().filter(|p| (p[1] - centre[1]) * side > extreme - CONTACT_BAND).map(|p| p[0] - centre[0]).collect();
         let (lo, hi) = xs.iter().fold((f64::MAX, f64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
         dx - PAD_HALF_WIDTH + OVERLAP <= hi && dx + PAD_HALF_WIDTH - OVERLAP >= lo
     })
@@ -84,7 +85,11 @@ pub fn grasp_offset(view: &SceneView, block: Block, height_above_centre: f64) ->
     let outline = other.outline();
     let max_y = FINGER_TRAVEL - half_width_y(target) - FAR_PAD_ROOM;
     let bears = |dx: f64| pads_bear_on(target, dx);
-    let mut candidates: Vec<Vec2> = GRASP_X_OFFSETS.iter().flat_map(|&dx| GRASP_Y_OFFSETS.iter().map(move |&dy| [dx, dy])).filter(|o| o[1].abs() <= max_y && bears(o[0])).collect();
+    let mut candidates: Vec<Vec2> = GRASP_X_OFFSETS
+        .iter()
+        .flat_map(|&dx| GRASP_Y_OFFSETS.iter().map(move |&dy| [dx, dy]))
+        .filter(|o| o[1].abs() <= max_y && bears(o[0]))
+        .collect();
     candidates.sort_by(|a, b| (a[0].abs() + Y_OFFSET_COST * a[1].abs()).total_cmp(&(b[0].abs() + Y_OFFSET_COST * b[1].abs())));
     candidates.into_iter().find(|&offset| grasp_sweep(target, offset).iter().all(|pad| !pad.overlaps(&outline, PAD_CLEARANCE)))
 }
@@ -238,8 +243,20 @@ mod tests {
     use lfgp_sim::scene::BLOCK_REST_Z;
 
     fn view_with(blue: [f64; 2], green: [f64; 2]) -> SceneView {
-        let block = |xy: [f64; 2]| BlockView { position: [xy[0], xy[1], BLOCK_REST_Z], velocity: [0.0; 3], axes: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]] };
-        SceneView { tool: [0.0, 0.5, 0.25], tool_velocity: [0.0; 3], commanded_tool: [0.0, 0.5, 0.25], fingers: [1.0; 2], previous_fingers: [1.0; 2], blue: block(blue), green: block(green) }
+        let block = |xy: [f64; 2]| BlockView {
+            position: [xy[0], xy[1], BLOCK_REST_Z],
+            velocity: [0.0; 3],
+            axes: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+        };
+        SceneView {
+            tool: [0.0, 0.5, 0.25],
+            tool_velocity: [0.0; 3],
+            commanded_tool: [0.0, 0.5, 0.25],
+            fingers: [1.0; 2],
+            previous_fingers: [1.0; 2],
+            blue: block(blue),
+            green: block(green),
+        }
     }
 
     #[test]
@@ -264,7 +281,8 @@ mod tests {
     #[test]
     fn free_spots_avoid_the_other_block_and_the_slots() {
         let view = view_with([0.0, 0.5], [0.03, 0.5]);
-        let spot = free_spot(&view, Block::Green, [0.03, 0.5], |xy| keeps_other_graspable(&view, Block::Green, xy)).expect("room on the tray");
+        let spot =
+            free_spot(&view, Block::Green, [0.03, 0.5], |xy| keeps_other_graspable(&view, Block::Green, xy)).expect("room on the tray");
         assert!(distance2(spot, [0.0, 0.5]) > 0.04 + PLACE_CLEARANCE - 1e-9, "{spot:?}");
         for slot in SLOT_CENTRES {
             assert!((spot[0] - slot[0]).abs() > 0.04 || (spot[1] - slot[1]).abs() > 0.04, "{spot:?} is over a slot");

@@ -5,9 +5,9 @@
 //! Everything is read from the observation alone (`lfgp_sim::layout`), in the robot base frame,
 //! so an expert works the same against the simulator, a bag or a real driver.
 
+use lfgp_sim::OBS_DIM;
 use lfgp_sim::layout;
 use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE};
-use lfgp_sim::OBS_DIM;
 use std::f64::consts::FRAC_PI_2;
 
 /// One observation, as the environment returns it.
@@ -59,10 +59,19 @@ pub struct BlockView {
 }
 
 impl BlockView {
-    fn decode(obs: &Observation, position: std::ops::Range<usize>, quaternion: std::ops::Range<usize>, velocity: std::ops::Range<usize>) -> BlockView {
+    fn decode(
+        obs: &Observation,
+        position: std::ops::Range<usize>,
+        quaternion: std::ops::Range<usize>,
+        velocity: std::ops::Range<usize>,
+    ) -> BlockView {
         let read3 = |r: std::ops::Range<usize>| [obs[r.start] as f64, obs[r.start + 1] as f64, obs[r.start + 2] as f64];
         let q = &obs[quaternion];
-        BlockView { position: read3(position), velocity: read3(velocity), axes: rotation_axes([q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64]) }
+        BlockView {
+            position: read3(position),
+            velocity: read3(velocity),
+            axes: rotation_axes([q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64]),
+        }
     }
 
     /// The block's centre on the tray plane.
@@ -114,7 +123,9 @@ impl BlockView {
         let mut out = [[0.0; 3]; 8];
         for (i, corner) in out.iter_mut().enumerate() {
             let signs = [(i & 1) as f64 * 2.0 - 1.0, ((i >> 1) & 1) as f64 * 2.0 - 1.0, ((i >> 2) & 1) as f64 * 2.0 - 1.0];
-            *corner = std::array::from_fn(|k| self.position[k] + BLOCK_HALF * (signs[0] * self.axes[0][k] + signs[1] * self.axes[1][k] + signs[2] * self.axes[2][k]));
+            *corner = std::array::from_fn(|k| {
+                self.position[k] + BLOCK_HALF * (signs[0] * self.axes[0][k] + signs[1] * self.axes[1][k] + signs[2] * self.axes[2][k])
+            });
         }
         out
     }
@@ -133,7 +144,11 @@ impl BlockView {
     /// How far the footprint reaches from the centre along a unit direction on the tray (m).
     pub fn reach_along(&self, direction: Vec2) -> f64 {
         let centre = self.xy();
-        self.footprint().points.iter().map(|p| (p[0] - centre[0]) * direction[0] + (p[1] - centre[1]) * direction[1]).fold(f64::MIN, f64::max)
+        self.footprint()
+            .points
+            .iter()
+            .map(|p| (p[0] - centre[0]) * direction[0] + (p[1] - centre[1]) * direction[1])
+            .fold(f64::MIN, f64::max)
     }
 }
 

@@ -1,9 +1,9 @@
 //! The scripted experts as the guide's [`Demonstrator`]: one expert per intention, seeded, with
 //! optional action noise.
 
-use crate::experts::{expert_for, Expert};
+use crate::experts::{Expert, expert_for};
 use crate::guide::Demonstrator;
-use lfgp_sim::{Task, OBS_DIM};
+use lfgp_sim::{OBS_DIM, Task};
 
 /// Scripted experts for every task.
 pub struct ScriptedDemonstrator {

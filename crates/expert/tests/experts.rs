@@ -5,8 +5,8 @@
 //! 20 seeded episodes per task keep this file fast; `cargo run --release -p lfgp-expert
 //! --example expert_rates` measures 100 per task with and without noise.
 
-use lfgp_expert::evaluation::{run_episode, run_episodes, EpisodeProtocol};
-use lfgp_expert::{expert_for, Expert};
+use lfgp_expert::evaluation::{EpisodeProtocol, run_episode, run_episodes};
+use lfgp_expert::{Expert, expert_for};
 use lfgp_sim::{PlayEnv, Task};
 
 /// Episodes per task in these tests.

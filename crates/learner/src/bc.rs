@@ -49,13 +49,7 @@ pub struct BcConfig {
 
 impl Default for BcConfig {
     fn default() -> Self {
-        BcConfig {
-            batch_size: 256,
-            lr: 1e-5,
-            weight_decay: 1e-2,
-            total_updates: 2_000_000,
-            eval_every: 100_000,
-        }
+        BcConfig { batch_size: 256, lr: 1e-5, weight_decay: 1e-2, total_updates: 2_000_000, eval_every: 100_000 }
     }
 }
 
@@ -72,11 +66,7 @@ pub struct EarlyStopping {
 
 impl Default for EarlyStopping {
     fn default() -> Self {
-        EarlyStopping {
-            train_fraction: 0.7,
-            patience: 100,
-            max_epochs: 100_000,
-        }
+        EarlyStopping { train_fraction: 0.7, patience: 100, max_epochs: 100_000 }
     }
 }
 
@@ -109,9 +99,7 @@ impl<N: ActorCritic> BcLearner<N> {
     /// A learner training `net`'s policy heads and, if it has one, its shared trunk.
     pub fn new(net: N, config: BcConfig) -> Result<Self> {
         if config.batch_size == 0 || config.lr < 0.0 || config.weight_decay < 0.0 {
-            return Err(LearnerError::Config(format!(
-                "BC needs batch_size > 0, lr >= 0 and weight_decay >= 0, got {config:?}"
-            )));
+            return Err(LearnerError::Config(format!("BC needs batch_size > 0, lr >= 0 and weight_decay >= 0, got {config:?}")));
         }
         if net.obs_dim() != ROW_DIM || net.action_dim() != ACTION_DIM {
             return Err(LearnerError::Config(format!(
@@ -121,29 +109,16 @@ impl<N: ActorCritic> BcLearner<N> {
             )));
         }
         let vars = Self::trained_vars(&net);
-        let first = vars
-            .first()
-            .ok_or_else(|| LearnerError::Config("the network has no policy variables".into()))?;
+        let first = vars.first().ok_or_else(|| LearnerError::Config("the network has no policy variables".into()))?;
         let (dtype, device) = (first.1.dtype(), first.1.device().clone());
         let optimizer = Adam::new(vars, AdamConfig::adamw(config.lr, config.weight_decay))?;
-        Ok(BcLearner {
-            net,
-            optimizer,
-            config,
-            updates: 0,
-            dtype,
-            device,
-        })
+        Ok(BcLearner { net, optimizer, config, updates: 0, dtype, device })
     }
 
     /// The variables BC trains: the policy heads and the shared trunk (`trunk.*`), if any.
     pub fn trained_vars(net: &N) -> Vec<(String, Var)> {
         let mut vars = net.policy_vars();
-        vars.extend(
-            net.critic_vars()
-                .into_iter()
-                .filter(|(name, _)| name.starts_with("trunk.")),
-        );
+        vars.extend(net.critic_vars().into_iter().filter(|(name, _)| name.starts_with("trunk.")));
         vars
     }
 
@@ -169,27 +144,19 @@ impl<N: ActorCritic> BcLearner<N> {
 
     fn upload(&self, values: &[f32], width: usize) -> Result<Tensor> {
         let rows = values.len() / width;
-        Ok(Tensor::from_slice(values, (rows, width), &Device::Cpu)?
-            .to_dtype(self.dtype)?
-            .to_device(&self.device)?)
+        Ok(Tensor::from_slice(values, (rows, width), &Device::Cpu)?.to_dtype(self.dtype)?.to_device(&self.device)?)
     }
 
     /// The BC loss of one batch per task (`batches[i]` from task i's expert data), through the
     /// weights `view`: Σ_i mean((tanh(μ_i(s)) − a)²).
     pub fn loss(&self, batches: &[Batch], view: Weights) -> Result<Tensor> {
         if batches.len() != self.net.tasks() {
-            return Err(LearnerError::Batch(format!(
-                "{} task batches for a {}-task network",
-                batches.len(),
-                self.net.tasks()
-            )));
+            return Err(LearnerError::Batch(format!("{} task batches for a {}-task network", batches.len(), self.net.tasks())));
         }
         let mut total: Option<Tensor> = None;
         for (task, batch) in batches.iter().enumerate() {
             if batch.is_empty() {
-                return Err(LearnerError::Batch(format!(
-                    "the batch of task {task} is empty"
-                )));
+                return Err(LearnerError::Batch(format!("the batch of task {task} is empty")));
             }
             let obs = self.upload(&batch.obs, ROW_DIM)?;
             let action = self.upload(&batch.actions, ACTION_DIM)?;
@@ -207,11 +174,7 @@ impl<N: ActorCritic> BcLearner<N> {
 
     fn check_tasks(&self, experts: &ExpertBuffers) -> Result<()> {
         if experts.tasks() != self.net.tasks() {
-            return Err(LearnerError::Config(format!(
-                "{} expert buffers for a {}-task network",
-                experts.tasks(),
-                self.net.tasks()
-            )));
+            return Err(LearnerError::Config(format!("{} expert buffers for a {}-task network", experts.tasks(), self.net.tasks())));
         }
         Ok(())
     }
@@ -276,9 +239,7 @@ impl<N: ActorCritic> BcLearner<N> {
         let mut total = 0.0;
         for (task, rows) in indices.iter().enumerate() {
             if rows.is_empty() {
-                return Err(LearnerError::Batch(format!(
-                    "no transitions of task {task} to evaluate"
-                )));
+                return Err(LearnerError::Batch(format!("no transitions of task {task} to evaluate")));
             }
             let mut sum = 0.0;
             for chunk in rows.chunks(CHUNK) {
@@ -290,11 +251,7 @@ impl<N: ActorCritic> BcLearner<N> {
                 let action = self.upload(&batch.actions, ACTION_DIM)?;
                 let features = self.net.features(&obs, Weights::Detached)?;
                 let predicted = self.net.policy_head(&features, task, Weights::Detached)?.deterministic()?;
-                let squared = (predicted - action)?
-                    .sqr()?
-                    .sum_all()?
-                    .to_dtype(DType::F64)?
-                    .to_scalar::<f64>()?;
+                let squared = (predicted - action)?.sqr()?.sum_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?;
                 sum += squared;
             }
             total += sum / (rows.len() * ACTION_DIM) as f64;
@@ -339,11 +296,7 @@ impl<N: ActorCritic> BcLearner<N> {
         let b = self.config.batch_size;
         let batches_per_epoch = train.iter().map(|t| t.len().div_ceil(b)).max().unwrap_or(1);
         let vars = Self::trained_vars(&self.net);
-        let snapshot = |vars: &[(String, Var)]| -> Result<Vec<Tensor>> {
-            vars.iter()
-                .map(|(_, v)| Ok(v.as_tensor().copy()?))
-                .collect()
-        };
+        let snapshot = |vars: &[(String, Var)]| -> Result<Vec<Tensor>> { vars.iter().map(|(_, v)| Ok(v.as_tensor().copy()?)).collect() };
         let mut best = (f64::INFINITY, 0usize, snapshot(&vars)?);
         let mut losses = Vec::new();
         let mut stopped_early = false;

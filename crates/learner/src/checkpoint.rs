@@ -120,7 +120,8 @@ impl<M: LearnerNetworks> Learner<M> {
     pub fn read_state(dir: &Path) -> Result<CheckpointState> {
         let path = dir.join(STATE_FILE);
         let bytes = std::fs::read(&path).map_err(io(&path))?;
-        let state: CheckpointState = serde_json::from_slice(&bytes).map_err(|e| LearnerError::Checkpoint(format!("{}: {e}", path.display())))?;
+        let state: CheckpointState =
+            serde_json::from_slice(&bytes).map_err(|e| LearnerError::Checkpoint(format!("{}: {e}", path.display())))?;
         if state.format != FORMAT {
             return Err(LearnerError::Checkpoint(format!("{}: format {:?}, expected {FORMAT:?}", path.display(), state.format)));
         }
@@ -155,11 +156,17 @@ impl<M: LearnerNetworks> Learner<M> {
             return Err(LearnerError::Checkpoint(format!("{} is missing", path.display())));
         }
         let tensors = candle_core::safetensors::load(&path, &self.device)?;
-        let get = |name: &str| -> Result<&Tensor> { tensors.get(name).ok_or_else(|| LearnerError::Checkpoint(format!("{} has no tensor {name}", path.display()))) };
+        let get = |name: &str| -> Result<&Tensor> {
+            tensors.get(name).ok_or_else(|| LearnerError::Checkpoint(format!("{} has no tensor {name}", path.display())))
+        };
         let put = |dst: &Tensor, name: &str| -> Result<()> {
             let src = get(name)?;
             if src.dims() != dst.dims() {
-                return Err(LearnerError::Checkpoint(format!("tensor {name} has shape {:?}, the network has {:?}", src.dims(), dst.dims())));
+                return Err(LearnerError::Checkpoint(format!(
+                    "tensor {name} has shape {:?}, the network has {:?}",
+                    src.dims(),
+                    dst.dims()
+                )));
             }
             crate::optimizer::hard_update(&[(src.to_dtype(dst.dtype())?, dst.clone())])
         };
@@ -173,7 +180,9 @@ impl<M: LearnerNetworks> Learner<M> {
             put(var.as_tensor(), &format!("disc/{name}"))?;
         }
         put(self.sac.log_alpha().as_tensor(), "log_alpha")?;
-        let steps = |g: &str| -> Result<u64> { state.optimizer_steps.get(g).copied().ok_or_else(|| LearnerError::Checkpoint(format!("no step count for optimizer {g}"))) };
+        let steps = |g: &str| -> Result<u64> {
+            state.optimizer_steps.get(g).copied().ok_or_else(|| LearnerError::Checkpoint(format!("no step count for optimizer {g}")))
+        };
         for (group, opt) in self.sac.optimizers_mut() {
             opt.load_state(&tensors, &format!("opt/{group}/"), steps(group)?)?;
         }

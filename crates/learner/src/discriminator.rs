@@ -19,8 +19,8 @@
 use crate::error::{LearnerError, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use lfgp_policy::{Activation, HostFloat, HostMat, Mlp, Weights, host_matmul, mul_row, softplus, tanh};
-use std::sync::Mutex;
 use rand_chacha::ChaCha8Rng;
+use std::sync::Mutex;
 
 /// Sizes of the discriminator; `Default` is the paper's 64-256-256-6.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -309,7 +309,14 @@ impl Discriminator {
         };
         // `grads` follows the layers (weight, bias per layer); `vars()` is sorted by name.
         let mut by_name: std::collections::HashMap<String, Tensor> = self.mlp.vars("disc").into_iter().map(|(n, _)| n).zip(grads).collect();
-        let grads = self.vars().into_iter().map(|(n, _)| { let g = by_name.remove(&n).expect("every variable has a gradient"); (n, g) }).collect();
+        let grads = self
+            .vars()
+            .into_iter()
+            .map(|(n, _)| {
+                let g = by_name.remove(&n).expect("every variable has a gradient");
+                (n, g)
+            })
+            .collect();
         let [bce, gradient_penalty, expert_accuracy] = parts;
         Ok(DiscriminatorGrads { total: bce + gradient_penalty, bce, gradient_penalty, expert_accuracy, grads })
     }
@@ -322,7 +329,10 @@ impl Discriminator {
         }
         for (i, e) in experts.iter().enumerate() {
             if e.dims() != [n, width] {
-                return Err(LearnerError::Batch(format!("expert batch {i} has shape {:?}, expected [{n}, {width}] like the policy batch", e.dims())));
+                return Err(LearnerError::Batch(format!(
+                    "expert batch {i} has shape {:?}, expected [{n}, {width}] like the policy batch",
+                    e.dims()
+                )));
             }
         }
         if mix.dims() != [t * n, width] {
@@ -346,7 +356,13 @@ impl Discriminator {
     /// `c̄ = colsum(d̄_K ⊙ s_K)` goes to every row of `W̄_K`), then one ordinary backward through
     /// the hidden layers carries the BCE rows' and the x̂ rows' `h̄` together.
     #[allow(clippy::type_complexity)]
-    fn fused<T: ScratchFloat>(&self, policy: &Tensor, experts: &[Tensor], mix: &Tensor, gp_lambda: f64) -> Result<([f64; 3], Vec<(Vec<T>, Vec<usize>)>)> {
+    fn fused<T: ScratchFloat>(
+        &self,
+        policy: &Tensor,
+        experts: &[Tensor],
+        mix: &Tensor,
+        gp_lambda: f64,
+    ) -> Result<([f64; 3], Vec<(Vec<T>, Vec<usize>)>)> {
         let t = self.tasks;
         let (n, width) = policy.dims2()?;
         let layers = self.mlp.layers();
@@ -574,7 +590,8 @@ mod tests {
     /// hidden layers.
     #[test]
     fn fused_discriminator_gradients_match_autograd_and_finite_differences() {
-        let configs = [DiscriminatorConfig { input_dim: 5, hidden: 6, tasks: 3 }, DiscriminatorConfig { input_dim: 4, hidden: 7, tasks: 1 }];
+        let configs =
+            [DiscriminatorConfig { input_dim: 5, hidden: 6, tasks: 3 }, DiscriminatorConfig { input_dim: 4, hidden: 7, tasks: 1 }];
         for (c, cfg) in configs.into_iter().enumerate() {
             let disc = Discriminator::new(cfg, &mut ChaCha8Rng::seed_from_u64(11 + c as u64), DType::F64, &Device::Cpu).unwrap();
             let (policy, experts, mix) = batch(&disc, 4, 2 + c as u64, DType::F64);
@@ -589,7 +606,10 @@ mod tests {
                 assert!((fused.total - scalar(&reference.total)).abs() < 1e-12);
                 assert!((fused.expert_accuracy - scalar(&reference.expert_accuracy)).abs() < 1e-13);
                 let vars = disc.vars();
-                assert_eq!(fused.grads.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>(), vars.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>());
+                assert_eq!(
+                    fused.grads.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>(),
+                    vars.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>()
+                );
                 for ((name, g), (_, v)) in fused.grads.iter().zip(&vars) {
                     let want = grads.get(v.as_tensor()).map(flat).unwrap_or_else(|| vec![0.0; v.elem_count()]);
                     let got = flat(g);
@@ -644,8 +664,11 @@ mod tests {
     #[test]
     fn fused_pass_at_zero_input_gradient_is_finite() {
         let dev = Device::Cpu;
-        let l1 = Linear::from_tensors(&Tensor::new(&[[0.5f64, -0.3], [0.2, 0.8]], &dev).unwrap(), &Tensor::new(&[0.1f64, -0.2], &dev).unwrap()).unwrap();
-        let l2 = Linear::from_tensors(&Tensor::zeros((3, 2), DType::F64, &dev).unwrap(), &Tensor::new(&[0.5f64, -1.0, 2.0], &dev).unwrap()).unwrap();
+        let l1 =
+            Linear::from_tensors(&Tensor::new(&[[0.5f64, -0.3], [0.2, 0.8]], &dev).unwrap(), &Tensor::new(&[0.1f64, -0.2], &dev).unwrap())
+                .unwrap();
+        let l2 = Linear::from_tensors(&Tensor::zeros((3, 2), DType::F64, &dev).unwrap(), &Tensor::new(&[0.5f64, -1.0, 2.0], &dev).unwrap())
+            .unwrap();
         let disc = Discriminator::from_mlp(Mlp::from_layers(vec![l1, l2], Activation::Tanh)).unwrap();
         let x = Tensor::new(&[[1.0f64, 2.0]], &dev).unwrap();
         let step = disc.loss_and_grads(&x, &[x.clone(), x.clone(), x.clone()], &Tensor::full(0.5f64, (3, 2), &dev).unwrap(), 10.0).unwrap();

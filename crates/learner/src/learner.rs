@@ -164,11 +164,24 @@ impl<M: LearnerNetworks> Learner<M> {
         }
         let mut noise = Noise::from_seed(seed);
         let model = M::build(&sizes, &mut noise, dtype, device)?;
-        let disc_cfg = DiscriminatorConfig { input_dim: sizes.obs_dim + sizes.action_dim, hidden: sizes.disc_hidden, tasks: M::disc_tasks(&sizes) };
+        let disc_cfg =
+            DiscriminatorConfig { input_dim: sizes.obs_dim + sizes.action_dim, hidden: sizes.disc_hidden, tasks: M::disc_tasks(&sizes) };
         let disc = Discriminator::new(disc_cfg, noise.rng(), dtype, device)?;
         let sac = SacState::new(&model, config.sac, dtype, device)?;
         let disc_opt = Adam::new(disc.vars(), config.disc_optimizer)?;
-        Ok(Self { sizes, config, dtype, device: device.clone(), model, disc, sac, disc_opt, noise, counters: Counters::default(), scheduler_state: Vec::new() })
+        Ok(Self {
+            sizes,
+            config,
+            dtype,
+            device: device.clone(),
+            model,
+            disc,
+            sac,
+            disc_opt,
+            noise,
+            counters: Counters::default(),
+            scheduler_state: Vec::new(),
+        })
     }
 
     /// The networks.
@@ -250,7 +263,11 @@ impl<M: LearnerNetworks> Learner<M> {
     pub fn update_discriminator(&mut self, batch: &DiscBatch) -> Result<(f64, f64, f64)> {
         let t = self.disc.tasks();
         if batch.expert_obs.len() != t || batch.expert_action.len() != t {
-            return Err(LearnerError::Batch(format!("{} expert observation and {} action batches for {t} tasks", batch.expert_obs.len(), batch.expert_action.len())));
+            return Err(LearnerError::Batch(format!(
+                "{} expert observation and {} action batches for {t} tasks",
+                batch.expert_obs.len(),
+                batch.expert_action.len()
+            )));
         }
         let policy = self.disc_input(&batch.policy_obs, &batch.policy_action)?;
         let experts = batch.expert_obs.iter().zip(&batch.expert_action).map(|(o, a)| self.disc_input(o, a)).collect::<Result<Vec<_>>>()?;

@@ -33,13 +33,16 @@ mod sac;
 pub use checkpoint::{CheckpointState, STATE_FILE, TENSORS_FILE};
 pub use discriminator::{Discriminator, DiscriminatorConfig, DiscriminatorGrads, DiscriminatorLoss};
 pub use error::{LearnerError, Result};
-pub use learner::{Counters, DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, UpdateMetrics, zero_absorbing_actions};
+pub use learner::{
+    Counters, DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, UpdateMetrics,
+    zero_absorbing_actions,
+};
 pub use optimizer::{Adam, AdamConfig, StepReport, hard_update, polyak_update};
 pub use sac::{ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState, actor_losses, check_batch, critic_loss};
 
-pub mod replay;
-pub mod six_state;
 pub mod bc;
 pub mod evaluation;
-pub mod transitions;
+pub mod replay;
+pub mod six_state;
 pub mod trainer;
+pub mod transitions;

@@ -98,7 +98,11 @@ impl Adam {
     /// Applies one step from `grads`. Variables without a gradient are skipped, as PyTorch
     /// skips parameters whose `.grad` is `None`.
     pub fn step(&mut self, grads: &GradStore) -> Result<StepReport> {
-        let gs: Vec<Option<Tensor>> = self.params.iter().map(|(_, p)| grads.get(p.as_tensor()).map(|g| g.contiguous()).transpose()).collect::<candle_core::Result<_>>()?;
+        let gs: Vec<Option<Tensor>> = self
+            .params
+            .iter()
+            .map(|(_, p)| grads.get(p.as_tensor()).map(|g| g.contiguous()).transpose())
+            .collect::<candle_core::Result<_>>()?;
         self.step_with(gs)
     }
 
@@ -108,9 +112,17 @@ impl Adam {
     pub fn step_named(&mut self, grads: &[(String, Tensor)]) -> Result<StepReport> {
         let mut gs: Vec<Option<Tensor>> = vec![None; self.params.len()];
         for (name, g) in grads {
-            let i = self.params.iter().position(|(n, _)| n == name).ok_or_else(|| LearnerError::Batch(format!("gradient for {name}, which is not a variable of this optimizer")))?;
+            let i = self
+                .params
+                .iter()
+                .position(|(n, _)| n == name)
+                .ok_or_else(|| LearnerError::Batch(format!("gradient for {name}, which is not a variable of this optimizer")))?;
             if g.dims() != self.params[i].1.dims() {
-                return Err(LearnerError::Batch(format!("gradient for {name} has shape {:?}, the variable has {:?}", g.dims(), self.params[i].1.dims())));
+                return Err(LearnerError::Batch(format!(
+                    "gradient for {name} has shape {:?}, the variable has {:?}",
+                    g.dims(),
+                    self.params[i].1.dims()
+                )));
             }
             gs[i] = Some(g.contiguous()?);
         }
@@ -169,7 +181,11 @@ impl Adam {
                 let key = format!("{prefix}{kind}/{name}");
                 let t = tensors.get(&key).ok_or_else(|| LearnerError::Checkpoint(format!("missing optimizer tensor {key}")))?;
                 if t.dims() != p.dims() {
-                    return Err(LearnerError::Checkpoint(format!("optimizer tensor {key} has shape {:?}, the parameter has {:?}", t.dims(), p.dims())));
+                    return Err(LearnerError::Checkpoint(format!(
+                        "optimizer tensor {key} has shape {:?}, the parameter has {:?}",
+                        t.dims(),
+                        p.dims()
+                    )));
                 }
                 *slot = t.to_dtype(p.dtype())?.to_device(p.device())?.contiguous()?.copy()?;
             }
@@ -272,7 +288,8 @@ fn with_cpu_slice_mut<R>(t: &Tensor, f: impl FnOnce(&mut CpuStorage, usize, usiz
             "lfgp-grab-cpu-slice"
         }
         fn cpu_fwd(&self, s: &mut CpuStorage, l: &Layout) -> candle_core::Result<()> {
-            let (start, end) = l.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg("in-place optimizer state must be contiguous".into()))?;
+            let (start, end) =
+                l.contiguous_offsets().ok_or_else(|| candle_core::Error::Msg("in-place optimizer state must be contiguous".into()))?;
             let f = self.0.borrow_mut().take().expect("called once");
             *self.1.borrow_mut() = Some(f(s, start, end));
             Ok(())
@@ -396,7 +413,9 @@ impl InplaceOp2 for PolyakKernel {
 
 mod num_like {
     /// The float operations the in-place kernels need, for f32 and f64.
-    pub trait Float: Copy + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Mul<Output = Self> + std::ops::Div<Output = Self> {
+    pub trait Float:
+        Copy + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Mul<Output = Self> + std::ops::Div<Output = Self>
+    {
         fn of(x: f64) -> Self;
         fn sqrt(self) -> Self;
     }

@@ -110,17 +110,10 @@ impl<const W: usize> RowStore<W> {
     fn push(&mut self, row: &[f32]) {
         debug_assert_eq!(row.len(), W);
         if self.rows % BLOCK_ROWS == 0 && self.rows / BLOCK_ROWS == self.blocks.len() {
-            let capacity = if self.blocks.is_empty() {
-                0
-            } else {
-                BLOCK_ROWS * W
-            };
+            let capacity = if self.blocks.is_empty() { 0 } else { BLOCK_ROWS * W };
             self.blocks.push(Vec::with_capacity(capacity));
         }
-        self.blocks
-            .last_mut()
-            .expect("a block exists")
-            .extend_from_slice(row);
+        self.blocks.last_mut().expect("a block exists").extend_from_slice(row);
         self.rows += 1;
     }
 
@@ -131,10 +124,7 @@ impl<const W: usize> RowStore<W> {
     }
 
     fn allocated_bytes(&self) -> usize {
-        self.blocks
-            .iter()
-            .map(|b| b.capacity() * size_of::<f32>())
-            .sum()
+        self.blocks.iter().map(|b| b.capacity() * size_of::<f32>()).sum()
     }
 }
 
@@ -156,10 +146,7 @@ impl ReplayBuffer {
     pub fn new(capacity: usize) -> Result<ReplayBuffer, ReplayError> {
         // Two rows per transition at worst, indexed by u32.
         if capacity == 0 || capacity > (u32::MAX as usize) / 2 {
-            return Err(ReplayError::Invalid(format!(
-                "replay capacity {capacity} must be in 1..={}",
-                u32::MAX / 2
-            )));
+            return Err(ReplayError::Invalid(format!("replay capacity {capacity} must be in 1..={}", u32::MAX / 2)));
         }
         Ok(ReplayBuffer {
             capacity,
@@ -192,9 +179,7 @@ impl ReplayBuffer {
 
     /// Bytes held by the buffer's storage (allocated, not just used).
     pub fn allocated_bytes(&self) -> usize {
-        self.rows.allocated_bytes()
-            + self.actions.allocated_bytes()
-            + self.links.capacity() * size_of::<[u32; 2]>()
+        self.rows.allocated_bytes() + self.actions.allocated_bytes() + self.links.capacity() * size_of::<[u32; 2]>()
     }
 
     /// Bytes used by the stored transitions: rows, actions and row indices.
@@ -203,44 +188,23 @@ impl ReplayBuffer {
     }
 
     /// Appends a transition of stream 0 (a single environment); see [`push_from`](Self::push_from).
-    pub fn push(
-        &mut self,
-        obs: &[f32],
-        action: &[f32],
-        next_obs: &[f32],
-    ) -> Result<(), ReplayError> {
+    pub fn push(&mut self, obs: &[f32], action: &[f32], next_obs: &[f32]) -> Result<(), ReplayError> {
         self.push_from(0, obs, action, next_obs)
     }
 
     /// Appends the transition (s, a, s') of `stream` (an environment id). `obs` and
     /// `next_obs` are 59-D observations (absorbing flag 0 appended) or 60-D rows. s reuses
     /// the stream's previous s' row when bit-identical.
-    pub fn push_from(
-        &mut self,
-        stream: u32,
-        obs: &[f32],
-        action: &[f32],
-        next_obs: &[f32],
-    ) -> Result<(), ReplayError> {
+    pub fn push_from(&mut self, stream: u32, obs: &[f32], action: &[f32], next_obs: &[f32]) -> Result<(), ReplayError> {
         let obs = to_row(obs, "observation")?;
         let next_obs = to_row(next_obs, "next observation")?;
         if action.len() != ACTION_DIM {
-            return Err(ReplayError::WrongWidth {
-                what: "action",
-                expected: "4",
-                got: action.len(),
-            });
+            return Err(ReplayError::WrongWidth { what: "action", expected: "4", got: action.len() });
         }
         if self.links.len() >= self.capacity {
-            return Err(ReplayError::Full {
-                capacity: self.capacity,
-            });
+            return Err(ReplayError::Full { capacity: self.capacity });
         }
-        let chained = self
-            .stream_tails
-            .get(&stream)
-            .copied()
-            .filter(|&tail| bits_equal(self.rows.row(tail as usize), &obs));
+        let chained = self.stream_tails.get(&stream).copied().filter(|&tail| bits_equal(self.rows.row(tail as usize), &obs));
         let obs_row = match chained {
             Some(row) => row,
             None => {
@@ -253,11 +217,7 @@ impl ReplayBuffer {
         self.actions.push(action);
         if self.links.len() == self.links.capacity() {
             // Grow the index like the row blocks: doubling while small, then whole blocks.
-            let extra = self
-                .links
-                .capacity()
-                .clamp(16, BLOCK_ROWS)
-                .min(self.capacity - self.links.len());
+            let extra = self.links.capacity().clamp(16, BLOCK_ROWS).min(self.capacity - self.links.len());
             self.links.reserve_exact(extra);
         }
         self.links.push([obs_row, next_row]);
@@ -301,12 +261,7 @@ impl ReplayBuffer {
     }
 
     /// Appends `n` transitions drawn uniformly with replacement to `batch`.
-    pub fn sample_uniform<R: Rng + ?Sized>(
-        &self,
-        n: usize,
-        rng: &mut R,
-        batch: &mut Batch,
-    ) -> Result<(), ReplayError> {
+    pub fn sample_uniform<R: Rng + ?Sized>(&self, n: usize, rng: &mut R, batch: &mut Batch) -> Result<(), ReplayError> {
         if n == 0 {
             return Ok(());
         }
@@ -330,18 +285,10 @@ impl ReplayBuffer {
     /// then the rows, actions, row indices and stream tails), so a resumed run continues on the
     /// same data; [`ReplayBuffer::load`] reads it back bit for bit.
     pub fn save(&self, path: &Path) -> Result<(), ReplayError> {
-        let io = |e: std::io::Error| ReplayError::Io {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
+        let io = |e: std::io::Error| ReplayError::Io { path: path.to_path_buf(), message: e.to_string() };
         let mut w = BufWriter::with_capacity(1 << 20, std::fs::File::create(path).map_err(io)?);
         w.write_all(SAVE_MAGIC).map_err(io)?;
-        for n in [
-            self.capacity,
-            self.rows.rows,
-            self.links.len(),
-            self.stream_tails.len(),
-        ] {
+        for n in [self.capacity, self.rows.rows, self.links.len(), self.stream_tails.len()] {
             w.write_all(&(n as u64).to_le_bytes()).map_err(io)?;
         }
         for block in self.rows.blocks.iter().chain(&self.actions.blocks) {
@@ -363,14 +310,8 @@ impl ReplayBuffer {
     /// Reads a buffer written by [`ReplayBuffer::save`]; a file of another format, truncated,
     /// or with row indices out of range is an error.
     pub fn load(path: &Path) -> Result<ReplayBuffer, ReplayError> {
-        let io = |e: std::io::Error| ReplayError::Io {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
-        let bad = |what: String| ReplayError::Io {
-            path: path.to_path_buf(),
-            message: what,
-        };
+        let io = |e: std::io::Error| ReplayError::Io { path: path.to_path_buf(), message: e.to_string() };
+        let bad = |what: String| ReplayError::Io { path: path.to_path_buf(), message: what };
         let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(path).map_err(io)?);
         let mut magic = [0u8; 8];
         r.read_exact(&mut magic).map_err(io)?;
@@ -381,24 +322,17 @@ impl ReplayBuffer {
         for n in &mut u64s {
             let mut b = [0u8; 8];
             r.read_exact(&mut b).map_err(io)?;
-            *n = usize::try_from(u64::from_le_bytes(b))
-                .map_err(|_| bad("size does not fit this machine".into()))?;
+            *n = usize::try_from(u64::from_le_bytes(b)).map_err(|_| bad("size does not fit this machine".into()))?;
         }
         let [capacity, rows, transitions, streams] = u64s;
         if transitions > capacity || rows > 2 * transitions {
-            return Err(bad(format!(
-                "inconsistent header: capacity {capacity}, rows {rows}, transitions {transitions}"
-            )));
+            return Err(bad(format!("inconsistent header: capacity {capacity}, rows {rows}, transitions {transitions}")));
         }
         let mut buffer = ReplayBuffer::new(capacity)?;
         let mut read_f32s = |n: usize, out: &mut Vec<f32>| -> Result<(), ReplayError> {
             let mut bytes = vec![0u8; n * 4];
             r.read_exact(&mut bytes).map_err(io)?;
-            out.extend(
-                bytes
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
-            );
+            out.extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
             Ok(())
         };
         let mut row = Vec::with_capacity(ROW_DIM);
@@ -445,11 +379,7 @@ fn to_row(values: &[f32], what: &'static str) -> Result<[f32; ROW_DIM], ReplayEr
             row[..values.len()].copy_from_slice(values);
             Ok(row)
         }
-        got => Err(ReplayError::WrongWidth {
-            what,
-            expected: "59 (observation) or 60 (with absorbing flag)",
-            got,
-        }),
+        got => Err(ReplayError::WrongWidth { what, expected: "59 (observation) or 60 (with absorbing flag)", got }),
     }
 }
 
@@ -513,24 +443,15 @@ impl ExpertBuffer {
     /// s of i + 1 differs from s' of i (the last transition of each stored trajectory); the
     /// rest, the final buffer index included, are "others".
     pub fn new(buffer: ReplayBuffer) -> ExpertBuffer {
-        let (ends, others): (Vec<u32>, Vec<u32>) =
-            (0..buffer.len() as u32).partition(|&i| buffer.is_end(i as usize));
-        ExpertBuffer {
-            buffer,
-            ends,
-            others,
-        }
+        let (ends, others): (Vec<u32>, Vec<u32>) = (0..buffer.len() as u32).partition(|&i| buffer.is_end(i as usize));
+        ExpertBuffer { buffer, ends, others }
     }
 
     /// The buffer of one task read from demonstration bags (`lfgp_bags::read_expert_buffers`).
     pub fn from_task_buffer(task: &TaskBuffer) -> Result<ExpertBuffer, ReplayError> {
         let mut buffer = ReplayBuffer::new(task.len().max(1))?;
         for i in 0..task.len() {
-            buffer.push(
-                task.observation(i),
-                task.action(i),
-                task.next_observation(i),
-            )?;
+            buffer.push(task.observation(i), task.action(i), task.next_observation(i))?;
         }
         Ok(ExpertBuffer::new(buffer))
     }
@@ -574,11 +495,7 @@ impl ExpertBuffer {
         if self.is_empty() {
             return Err(ReplayError::Empty("expert buffer".into()));
         }
-        let n_ends = if self.ends.is_empty() {
-            0
-        } else {
-            (final_proportion * n as f64) as usize
-        };
+        let n_ends = if self.ends.is_empty() { 0 } else { (final_proportion * n as f64) as usize };
         batch.reserve(n);
         for (pool, count) in [(&self.ends, n_ends), (&self.others, n - n_ends)] {
             for _ in 0..count {
@@ -599,10 +516,7 @@ pub struct ExpertBuffers {
 impl ExpertBuffers {
     /// Buffers in the order of `task_labels` (snake_case task names, as in the bags' command
     /// labels). A task without transitions is an error naming it and the labels present.
-    pub fn from_expert_data(
-        data: &ExpertData,
-        task_labels: &[&str],
-    ) -> Result<ExpertBuffers, ReplayError> {
+    pub fn from_expert_data(data: &ExpertData, task_labels: &[&str]) -> Result<ExpertBuffers, ReplayError> {
         let buffers = task_labels
             .iter()
             .map(|&label| match data.task(label).filter(|b| !b.is_empty()) {
@@ -667,10 +581,7 @@ pub struct ExpertMix {
 
 impl Default for ExpertMix {
     fn default() -> Self {
-        ExpertMix {
-            rate: EXPERT_RATE,
-            decay: EXPERT_RATE_DECAY,
-        }
+        ExpertMix { rate: EXPERT_RATE, decay: EXPERT_RATE_DECAY }
     }
 }
 
@@ -685,15 +596,9 @@ impl ExpertMix {
 
 /// Expert rows per task for `n_expert` rows over `tasks` tasks: int(n/T) each, and the
 /// remainder to `main` (25 at T = 6, main 2 → [4, 4, 5, 4, 4, 4]).
-pub fn split_expert_rows(
-    n_expert: usize,
-    tasks: usize,
-    main: usize,
-) -> Result<Vec<usize>, ReplayError> {
+pub fn split_expert_rows(n_expert: usize, tasks: usize, main: usize) -> Result<Vec<usize>, ReplayError> {
     if main >= tasks {
-        return Err(ReplayError::Invalid(format!(
-            "main task index {main} is not among {tasks} tasks"
-        )));
+        return Err(ReplayError::Invalid(format!("main task index {main} is not among {tasks} tasks")));
     }
     let each = n_expert / tasks;
     let mut split = vec![each; tasks];
@@ -727,17 +632,11 @@ pub fn sample_sac_batch<R: Rng + ?Sized>(
     let n_expert = mix.next_expert_rows(batch_size).min(batch_size);
     let expert_rows = split_expert_rows(n_expert, experts.tasks(), main)?;
     for (task, &rows) in expert_rows.iter().enumerate() {
-        experts
-            .task(task)
-            .buffer()
-            .sample_uniform(rows, rng, batch)?;
+        experts.task(task).buffer().sample_uniform(rows, rng, batch)?;
     }
     let agent_rows = batch_size - n_expert;
     agent.sample_uniform(agent_rows, rng, batch)?;
-    Ok(SacBatchInfo {
-        expert_rows,
-        agent_rows,
-    })
+    Ok(SacBatchInfo { expert_rows, agent_rows })
 }
 
 #[cfg(test)]

@@ -208,7 +208,14 @@ pub struct CriticLoss {
 
 /// The critic loss for rewards `(n, T)`, temperatures `alpha` `(T, 1)` (detached) and
 /// next-action noise `eps_next` `(T, n, A)`.
-pub fn critic_loss<M: ActorCritic>(model: &M, batch: &SacBatch, rewards: &Tensor, alpha: &Tensor, eps_next: &Tensor, gamma: f64) -> Result<CriticLoss> {
+pub fn critic_loss<M: ActorCritic>(
+    model: &M,
+    batch: &SacBatch,
+    rewards: &Tensor,
+    alpha: &Tensor,
+    eps_next: &Tensor,
+    gamma: f64,
+) -> Result<CriticLoss> {
     let n = batch.rows();
     let next_features = model.features(&batch.next_obs, Weights::Detached)?;
     let next_pis = model.policy(&next_features, Weights::Detached)?;

@@ -24,14 +24,7 @@ pub type State = u8;
 pub type Pair = (State, State);
 
 /// Moves from each state, in the order ties are broken (the first listed wins).
-pub const MOVES: [(State, [State; 2]); 6] = [
-    (1, [2, 5]),
-    (2, [3, 6]),
-    (3, [4, 6]),
-    (4, [5, 6]),
-    (5, [1, 5]),
-    (6, [1, 6]),
-];
+pub const MOVES: [(State, [State; 2]); 6] = [(1, [2, 5]), (2, [3, 6]), (3, [4, 6]), (4, [5, 6]), (5, [1, 5]), (6, [1, 6])];
 
 /// Horizon of an episode (actions).
 pub const HORIZON: usize = 5;
@@ -43,15 +36,11 @@ pub const MAIN_EXPERT: [Pair; 5] = [(1, 2), (2, 3), (3, 4), (4, 5), (5, 5)];
 pub const GO_RIGHT_EXPERT: [Pair; 3] = [(1, 2), (2, 3), (3, 4)];
 
 /// The three episodes of the paper's example, as visited states from the start state.
-pub const REFERENCE_EPISODES: [[State; HORIZON + 1]; 3] =
-    [[1, 5, 5, 5, 5, 5], [1, 2, 6, 1, 5, 5], [1, 2, 3, 6, 1, 5]];
+pub const REFERENCE_EPISODES: [[State; HORIZON + 1]; 3] = [[1, 5, 5, 5, 5, 5], [1, 2, 6, 1, 5, 5], [1, 2, 3, 6, 1, 5]];
 
 /// The allowed destinations from `state` (empty for a state outside 1–6).
 pub fn moves(state: State) -> &'static [State] {
-    MOVES
-        .iter()
-        .find(|(s, _)| *s == state)
-        .map_or(&[], |(_, m)| m)
+    MOVES.iter().find(|(s, _)| *s == state).map_or(&[], |(_, m)| m)
 }
 
 /// Whether `pair` is a move of the MDP.
@@ -88,27 +77,14 @@ pub struct Transition {
 pub fn episode(states: &[State]) -> Result<Vec<Transition>, SixStateError> {
     let pairs: Vec<Pair> = states.windows(2).map(|w| (w[0], w[1])).collect();
     if let Some(&bad) = pairs.iter().find(|p| !is_move(**p)) {
-        return Err(SixStateError::NotAMove {
-            from: bad.0,
-            to: bad.1,
-        });
+        return Err(SixStateError::NotAMove { from: bad.0, to: bad.1 });
     }
-    Ok(pairs
-        .iter()
-        .enumerate()
-        .map(|(i, &pair)| Transition {
-            pair,
-            next: pairs.get(i + 1).copied(),
-        })
-        .collect())
+    Ok(pairs.iter().enumerate().map(|(i, &pair)| Transition { pair, next: pairs.get(i + 1).copied() }).collect())
 }
 
 /// The reference buffer: the three episodes of [`REFERENCE_EPISODES`], 15 transitions.
 pub fn reference_buffer() -> Vec<Transition> {
-    REFERENCE_EPISODES
-        .iter()
-        .flat_map(|states| episode(states).expect("reference episodes are moves"))
-        .collect()
+    REFERENCE_EPISODES.iter().flat_map(|states| episode(states).expect("reference episodes are moves")).collect()
 }
 
 /// Errors of the toy.
@@ -138,16 +114,8 @@ impl Default for QTable {
 
 impl QTable {
     fn slot(pair: Pair) -> usize {
-        let row = MOVES
-            .iter()
-            .position(|(s, _)| *s == pair.0)
-            .expect("stored pairs are moves");
-        row * 2
-            + MOVES[row]
-                .1
-                .iter()
-                .position(|&d| d == pair.1)
-                .expect("stored pairs are moves")
+        let row = MOVES.iter().position(|(s, _)| *s == pair.0).expect("stored pairs are moves");
+        row * 2 + MOVES[row].1.iter().position(|&d| d == pair.1).expect("stored pairs are moves")
     }
 
     /// Q(s, a) of a move.
@@ -165,11 +133,7 @@ impl QTable {
 
     /// Every move with its value, in [`MOVES`] order.
     pub fn entries(&self) -> Vec<(Pair, f64)> {
-        MOVES
-            .iter()
-            .flat_map(|(s, ds)| ds.iter().map(move |&d| (*s, d)))
-            .map(|p| (p, self.get(p)))
-            .collect()
+        MOVES.iter().flat_map(|(s, ds)| ds.iter().map(move |&d| (*s, d))).map(|p| (p, self.get(p))).collect()
     }
 
     /// The greedy move from `state` (the first listed move on ties).
@@ -177,16 +141,8 @@ impl QTable {
     /// # Panics
     /// If `state` is not 1–6.
     pub fn greedy(&self, state: State) -> State {
-        let [a, b] = MOVES
-            .iter()
-            .find(|(s, _)| *s == state)
-            .expect("state 1-6")
-            .1;
-        if self.get((state, b)) > self.get((state, a)) {
-            b
-        } else {
-            a
-        }
+        let [a, b] = MOVES.iter().find(|(s, _)| *s == state).expect("state 1-6").1;
+        if self.get((state, b)) > self.get((state, a)) { b } else { a }
     }
 
     /// The greedy episode from state 1: the visited states, `HORIZON` moves.
@@ -221,22 +177,13 @@ pub struct SweepParams {
 
 impl Default for SweepParams {
     fn default() -> Self {
-        SweepParams {
-            alpha: 0.1,
-            tolerance: 1e-5,
-            max_sweeps: 5000,
-        }
+        SweepParams { alpha: 0.1, tolerance: 1e-5, max_sweeps: 5000 }
     }
 }
 
 /// Sweeps `buffer` in order, in place, until the table converges; returns the 0-based index
 /// of the last sweep (the one whose change fell below the tolerance, or the last allowed).
-pub fn update_to_convergence(
-    q: &mut QTable,
-    buffer: &[Transition],
-    reward: impl Fn(Pair) -> f64,
-    params: SweepParams,
-) -> usize {
+pub fn update_to_convergence(q: &mut QTable, buffer: &[Transition], reward: impl Fn(Pair) -> f64, params: SweepParams) -> usize {
     let mut last = 0;
     for sweep in 0..params.max_sweeps {
         last = sweep;
@@ -246,12 +193,7 @@ pub fn update_to_convergence(
             let old = q.get(t.pair);
             q.set(t.pair, old + params.alpha * (target - old));
         }
-        let change: f64 = q
-            .values
-            .iter()
-            .zip(&before.values)
-            .map(|(a, b)| (a - b).abs())
-            .sum();
+        let change: f64 = q.values.iter().zip(&before.values).map(|(a, b)| (a - b).abs()).sum();
         if change < params.tolerance {
             break;
         }
@@ -278,13 +220,8 @@ pub fn off_policy_ail_example() -> Vec<EpisodeResult> {
     let reward = |p| discriminator_reward(&MAIN_EXPERT, p);
     (1..=REFERENCE_EPISODES.len())
         .map(|k| {
-            let last_sweep =
-                update_to_convergence(&mut q, &buffer[..5 * k], reward, SweepParams::default());
-            EpisodeResult {
-                states: REFERENCE_EPISODES[k - 1].to_vec(),
-                last_sweep,
-                q: q.clone(),
-            }
+            let last_sweep = update_to_convergence(&mut q, &buffer[..5 * k], reward, SweepParams::default());
+            EpisodeResult { states: REFERENCE_EPISODES[k - 1].to_vec(), last_sweep, q: q.clone() }
         })
         .collect()
 }
@@ -320,29 +257,13 @@ pub fn go_right_example(main_after_three: &QTable) -> GoRightResult {
     let mut go_right_batch = shared.clone();
     go_right_batch.extend(episode(&[1, 2, 3, 4]).expect("go-right demonstration is moves"));
     let mut go_right_q = QTable::default();
-    update_to_convergence(
-        &mut go_right_q,
-        &go_right_batch,
-        |p| discriminator_reward(&GO_RIGHT_EXPERT, p),
-        SweepParams::default(),
-    );
+    update_to_convergence(&mut go_right_q, &go_right_batch, |p| discriminator_reward(&GO_RIGHT_EXPERT, p), SweepParams::default());
     let go_right_episode = go_right_q.greedy_episode();
     shared.extend(episode(&go_right_episode).expect("greedy episodes are moves"));
     let mut main_q = main_after_three.clone();
-    let main_last_sweep = update_to_convergence(
-        &mut main_q,
-        &shared,
-        |p| discriminator_reward(&MAIN_EXPERT, p),
-        SweepParams::default(),
-    );
+    let main_last_sweep = update_to_convergence(&mut main_q, &shared, |p| discriminator_reward(&MAIN_EXPERT, p), SweepParams::default());
     let main_episode = main_q.greedy_episode();
-    GoRightResult {
-        go_right_q,
-        go_right_episode,
-        main_q,
-        main_last_sweep,
-        main_episode,
-    }
+    GoRightResult { go_right_q, go_right_episode, main_q, main_last_sweep, main_episode }
 }
 
 /// The true return of an episode given by its visited states.
@@ -352,11 +273,7 @@ pub fn true_return(states: &[State]) -> f64 {
 
 /// Formats visited states as `1 → 5 → 5`.
 pub fn format_states(states: &[State]) -> String {
-    states
-        .iter()
-        .map(|s| s.to_string())
-        .collect::<Vec<_>>()
-        .join(" → ")
+    states.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(" → ")
 }
 
 #[cfg(test)]
@@ -371,69 +288,22 @@ mod tests {
     fn reference_buffer_is_the_scripts_fifteen_transitions() {
         let b = reference_buffer();
         assert_eq!(b.len(), 15);
-        assert_eq!(
-            b[0],
-            Transition {
-                pair: (1, 5),
-                next: Some((5, 5))
-            }
-        );
-        assert_eq!(
-            b[4],
-            Transition {
-                pair: (5, 5),
-                next: None
-            }
-        );
-        assert_eq!(
-            b[7],
-            Transition {
-                pair: (6, 1),
-                next: Some((1, 5))
-            }
-        );
-        assert_eq!(
-            b[14],
-            Transition {
-                pair: (1, 5),
-                next: None
-            }
-        );
-        assert_eq!(
-            episode(&[1, 3]),
-            Err(SixStateError::NotAMove { from: 1, to: 3 })
-        );
+        assert_eq!(b[0], Transition { pair: (1, 5), next: Some((5, 5)) });
+        assert_eq!(b[4], Transition { pair: (5, 5), next: None });
+        assert_eq!(b[7], Transition { pair: (6, 1), next: Some((1, 5)) });
+        assert_eq!(b[14], Transition { pair: (1, 5), next: None });
+        assert_eq!(episode(&[1, 3]), Err(SixStateError::NotAMove { from: 1, to: 3 }));
     }
 
     #[test]
     fn off_policy_ail_example_matches_the_reference_script() {
         let r = off_policy_ail_example();
-        assert!(
-            close(r[0].q.get((1, 5)), 2.6999151876825147),
-            "{}",
-            r[0].q.get((1, 5))
-        );
+        assert!(close(r[0].q.get((1, 5)), 2.6999151876825147), "{}", r[0].q.get((1, 5)));
         assert_eq!(r[0].q.get((1, 2)), 0.0);
-        assert!(
-            close(r[1].q.get((1, 5)), 1.3537396121904326),
-            "{}",
-            r[1].q.get((1, 5))
-        );
-        assert!(
-            close(r[1].q.get((1, 2)), 0.34634713775369613),
-            "{}",
-            r[1].q.get((1, 2))
-        );
-        assert!(
-            close(r[2].q.get((1, 5)), 0.4852010099048376),
-            "{}",
-            r[2].q.get((1, 5))
-        );
-        assert!(
-            close(r[2].q.get((1, 2)), 0.1336424970491385),
-            "{}",
-            r[2].q.get((1, 2))
-        );
+        assert!(close(r[1].q.get((1, 5)), 1.3537396121904326), "{}", r[1].q.get((1, 5)));
+        assert!(close(r[1].q.get((1, 2)), 0.34634713775369613), "{}", r[1].q.get((1, 2)));
+        assert!(close(r[2].q.get((1, 5)), 0.4852010099048376), "{}", r[2].q.get((1, 5)));
+        assert!(close(r[2].q.get((1, 2)), 0.1336424970491385), "{}", r[2].q.get((1, 2)));
         assert_eq!(r[2].last_sweep, 130);
         let table: Vec<(Pair, f64)> = vec![
             ((1, 2), 0.1336),
@@ -451,16 +321,9 @@ mod tests {
         ];
         for ((pair, value), (expected_pair, expected)) in r[2].q.entries().into_iter().zip(table) {
             assert_eq!(pair, expected_pair);
-            assert!(
-                (value - expected).abs() < 5e-5,
-                "Q{pair:?} = {value}, reference {expected}"
-            );
+            assert!((value - expected).abs() < 5e-5, "Q{pair:?} = {value}, reference {expected}");
         }
-        assert_eq!(
-            r[2].q.greedy_episode(),
-            vec![1, 5, 5, 5, 5, 5],
-            "the local maximum"
-        );
+        assert_eq!(r[2].q.greedy_episode(), vec![1, 5, 5, 5, 5, 5], "the local maximum");
         assert_eq!(true_return(&r[2].q.greedy_episode()), -1.0);
     }
 
@@ -473,18 +336,11 @@ mod tests {
         for _ in 0..5000 {
             let before = q.clone();
             for t in &buffer[..5] {
-                let target = discriminator_reward(&MAIN_EXPERT, t.pair)
-                    + t.next.map_or(0.0, |n| before.get(n));
+                let target = discriminator_reward(&MAIN_EXPERT, t.pair) + t.next.map_or(0.0, |n| before.get(n));
                 let old = q.get(t.pair);
                 q.set(t.pair, old + 0.1 * (target - old));
             }
-            if q.values
-                .iter()
-                .zip(&before.values)
-                .map(|(a, b)| (a - b).abs())
-                .sum::<f64>()
-                < 1e-5
-            {
+            if q.values.iter().zip(&before.values).map(|(a, b)| (a - b).abs()).sum::<f64>() < 1e-5 {
                 break;
             }
         }
@@ -495,27 +351,12 @@ mod tests {
     fn go_right_removes_the_local_maximum() {
         let r = off_policy_ail_example();
         let g = go_right_example(&r[2].q);
-        assert!(
-            g.go_right_q.get((5, 5)) < 0.0,
-            "go-right does not value (5,5)"
-        );
+        assert!(g.go_right_q.get((5, 5)) < 0.0, "go-right does not value (5,5)");
         assert_eq!(g.go_right_episode, vec![1, 2, 3, 4, 5, 1]);
         assert!(g.main_q.get((1, 2)) > g.main_q.get((1, 5)));
-        assert!(
-            close(g.main_q.get((1, 5)), r[2].q.get((1, 5))),
-            "no new data at (1,5)"
-        );
+        assert!(close(g.main_q.get((1, 5)), r[2].q.get((1, 5))), "no new data at (1,5)");
         assert_eq!(g.main_episode, vec![1, 2, 3, 4, 5, 5]);
         assert_eq!(true_return(&g.main_episode), 1.0);
-        assert_eq!(
-            true_return(
-                &MAIN_EXPERT
-                    .iter()
-                    .map(|p| p.0)
-                    .chain([5])
-                    .collect::<Vec<_>>()
-            ),
-            1.0
-        );
+        assert_eq!(true_return(&MAIN_EXPERT.iter().map(|p| p.0).chain([5]).collect::<Vec<_>>()), 1.0);
     }
 }

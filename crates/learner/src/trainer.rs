@@ -14,11 +14,11 @@
 
 use crate::error::{LearnerError, Result};
 use crate::learner::{DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, UpdateMetrics};
-use lfgp_policy::ObsNormalizer;
 use crate::replay::{Batch, ExpertBuffers, ExpertMix, ROW_DIM, ReplayBuffer, sample_sac_batch};
 use crate::sac::SacBatch;
 use crate::transitions::Transition;
 use candle_core::{DType, Device, Tensor};
+use lfgp_policy::ObsNormalizer;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -178,7 +178,9 @@ impl OnlineTrainer {
     pub fn new(method: Method, config: OnlineConfig, experts: ExpertBuffers, device: &Device) -> Result<OnlineTrainer> {
         let learner = match method {
             Method::Lfgp => AnyLearner::Lfgp(Learner::new(config.sizes, config.learner, config.seed, DType::F32, device)?),
-            Method::Dac => AnyLearner::Dac(Learner::new(NetworkSizes { tasks: 1, ..config.sizes }, config.learner, config.seed, DType::F32, device)?),
+            Method::Dac => {
+                AnyLearner::Dac(Learner::new(NetworkSizes { tasks: 1, ..config.sizes }, config.learner, config.seed, DType::F32, device)?)
+            }
             other => return Err(LearnerError::Config(format!("{} learns from expert data only; it has no online trainer", other.name()))),
         };
         let tasks = if method == Method::Dac { 1 } else { config.sizes.tasks };
@@ -188,8 +190,14 @@ impl OnlineTrainer {
         if config.main_index >= tasks {
             return Err(LearnerError::Config(format!("main task index {} is outside the {tasks} task(s)", config.main_index)));
         }
-        if config.batch_size == 0 || !(config.updates_per_step >= 0.0 && config.updates_per_step.is_finite()) || !(0.0..=1.0).contains(&config.final_proportion) || !(0.0..=1.0).contains(&config.expert_rate) {
-            return Err(LearnerError::Config(format!("batch_size > 0, a finite updates_per_step ≥ 0, and final_proportion and expert_rate in [0, 1] are needed, got {config:?}")));
+        if config.batch_size == 0
+            || !(config.updates_per_step >= 0.0 && config.updates_per_step.is_finite())
+            || !(0.0..=1.0).contains(&config.final_proportion)
+            || !(0.0..=1.0).contains(&config.expert_rate)
+        {
+            return Err(LearnerError::Config(format!(
+                "batch_size > 0, a finite updates_per_step ≥ 0, and final_proportion and expert_rate in [0, 1] are needed, got {config:?}"
+            )));
         }
         let replay = ReplayBuffer::new(config.replay_capacity).map_err(|e| LearnerError::Config(e.to_string()))?;
         let state = TrainerState { method: method.name().into(), ..TrainerState::default() };
@@ -305,8 +313,28 @@ impl OnlineTrainer {
             return Ok(None);
         }
         let metrics = match &mut self.learner {
-            AnyLearner::Lfgp(l) => Self::update_with(l, &self.config, &self.replay, &self.experts, &mut self.mix, &mut self.sac_rows, &mut self.policy_rows, &mut self.expert_rows, self.normalizer.as_ref())?,
-            AnyLearner::Dac(l) => Self::update_with(l, &self.config, &self.replay, &self.experts, &mut self.mix, &mut self.sac_rows, &mut self.policy_rows, &mut self.expert_rows, self.normalizer.as_ref())?,
+            AnyLearner::Lfgp(l) => Self::update_with(
+                l,
+                &self.config,
+                &self.replay,
+                &self.experts,
+                &mut self.mix,
+                &mut self.sac_rows,
+                &mut self.policy_rows,
+                &mut self.expert_rows,
+                self.normalizer.as_ref(),
+            )?,
+            AnyLearner::Dac(l) => Self::update_with(
+                l,
+                &self.config,
+                &self.replay,
+                &self.experts,
+                &mut self.mix,
+                &mut self.sac_rows,
+                &mut self.policy_rows,
+                &mut self.expert_rows,
+                self.normalizer.as_ref(),
+            )?,
         };
         self.state.owed_updates -= 1.0;
         self.last_metrics = Some(metrics);
@@ -350,7 +378,9 @@ impl OnlineTrainer {
             }
         }
         let (dtype, device) = (learner.dtype(), learner.device().clone());
-        let up = |v: &[f32], rows: usize, width: usize| -> Result<Tensor> { Ok(Tensor::from_slice(v, (rows, width), &device)?.to_dtype(dtype)?) };
+        let up = |v: &[f32], rows: usize, width: usize| -> Result<Tensor> {
+            Ok(Tensor::from_slice(v, (rows, width), &device)?.to_dtype(dtype)?)
+        };
         let tasks = experts.tasks();
         let mut expert_obs = Vec::with_capacity(tasks);
         let mut expert_action = Vec::with_capacity(tasks);
@@ -358,7 +388,12 @@ impl OnlineTrainer {
             expert_obs.push(up(&expert_rows.obs[i * n * ROW_DIM..(i + 1) * n * ROW_DIM], n, ROW_DIM)?);
             expert_action.push(up(&expert_rows.actions[i * n * 4..(i + 1) * n * 4], n, 4)?);
         }
-        let disc = DiscBatch { policy_obs: up(&policy_rows.obs, n, ROW_DIM)?, policy_action: up(&policy_rows.actions, n, 4)?, expert_obs, expert_action };
+        let disc = DiscBatch {
+            policy_obs: up(&policy_rows.obs, n, ROW_DIM)?,
+            policy_action: up(&policy_rows.actions, n, 4)?,
+            expert_obs,
+            expert_action,
+        };
         let sac = SacBatch::from_host(&sac_rows.obs, &sac_rows.actions, &sac_rows.next_obs, n, dtype, &device)?;
         learner.update(&sac, &disc)
     }
@@ -484,9 +519,12 @@ impl OnlineTrainer {
     /// Restores the run saved in `dir` (see [`save`](Self::save)) into this trainer, which
     /// must have been built with the same method and sizes. Returns the restored state.
     pub fn restore(&mut self, dir: &Path) -> Result<&TrainerState> {
-        let found = Self::find_checkpoint(dir).ok_or_else(|| LearnerError::Checkpoint(format!("{} holds no complete run checkpoint", dir.display())))?;
-        let bytes = std::fs::read(found.join(TRAINER_FILE)).map_err(|source| LearnerError::Io { path: found.join(TRAINER_FILE), source })?;
-        let state: TrainerState = serde_json::from_slice(&bytes).map_err(|e| LearnerError::Checkpoint(format!("{}: {e}", found.join(TRAINER_FILE).display())))?;
+        let found = Self::find_checkpoint(dir)
+            .ok_or_else(|| LearnerError::Checkpoint(format!("{} holds no complete run checkpoint", dir.display())))?;
+        let bytes =
+            std::fs::read(found.join(TRAINER_FILE)).map_err(|source| LearnerError::Io { path: found.join(TRAINER_FILE), source })?;
+        let state: TrainerState =
+            serde_json::from_slice(&bytes).map_err(|e| LearnerError::Checkpoint(format!("{}: {e}", found.join(TRAINER_FILE).display())))?;
         if state.method != self.method().name() {
             return Err(LearnerError::Checkpoint(format!("{} is a {} run, not {}", found.display(), state.method, self.method().name())));
         }
@@ -509,7 +547,12 @@ fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
 /// The acting tensors among a learner's checkpoint tensors (`net/trunk.*`, `net/policy.*`),
 /// renamed without the `net/` prefix and serialised as safetensors.
 pub fn actor_safetensors_from(tensors: Vec<(String, Tensor)>) -> Result<Vec<u8>> {
-    serialise_sorted(tensors.into_iter().filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t))).collect())
+    serialise_sorted(
+        tensors
+            .into_iter()
+            .filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t)))
+            .collect(),
+    )
 }
 
 /// Whether a network tensor belongs to the acting policy: the trunk, the policy heads and the
@@ -520,7 +563,10 @@ fn is_actor_tensor(name: &str) -> bool {
 
 /// `f32` CPU copies of `tensors`, sorted by name, as safetensors bytes.
 fn serialise_sorted(tensors: Vec<(String, Tensor)>) -> Result<Vec<u8>> {
-    let mut out: Vec<(String, Tensor)> = tensors.into_iter().map(|(n, t)| t.to_dtype(DType::F32).and_then(|t| t.to_device(&Device::Cpu)).map(|t| (n, t))).collect::<std::result::Result<_, _>>()?;
+    let mut out: Vec<(String, Tensor)> = tensors
+        .into_iter()
+        .map(|(n, t)| t.to_dtype(DType::F32).and_then(|t| t.to_device(&Device::Cpu)).map(|t| (n, t)))
+        .collect::<std::result::Result<_, _>>()?;
     out.sort_by(|a, b| a.0.cmp(&b.0));
     safetensors::serialize(out, None).map_err(|e| LearnerError::Checkpoint(format!("cannot serialise the actor: {e}")))
 }
@@ -537,7 +583,16 @@ mod tests {
 
     fn transition(env: &str, k: u32, last: bool) -> Transition {
         let s = |k: u32| std::array::from_fn::<f32, STATE_DIM, _>(|i| ((k * 7 + i as u32) % 13) as f32 * 0.1);
-        Transition { env: env.into(), episode: 0, step: k, obs: s(k), action: [0.1, -0.2, 0.3, (k % 2) as f32 * 2.0 - 1.0], next_obs: s(k + 1), task: "reach".into(), last }
+        Transition {
+            env: env.into(),
+            episode: 0,
+            step: k,
+            obs: s(k),
+            action: [0.1, -0.2, 0.3, (k % 2) as f32 * 2.0 - 1.0],
+            next_obs: s(k + 1),
+            task: "reach".into(),
+            last,
+        }
     }
 
     fn experts(tasks: usize) -> ExpertBuffers {
@@ -558,7 +613,15 @@ mod tests {
     }
 
     fn config() -> OnlineConfig {
-        OnlineConfig { sizes: sizes(), main_index: 2, batch_size: 8, buffer_warmup: 5, replay_capacity: 1000, seed: 3, ..OnlineConfig::default() }
+        OnlineConfig {
+            sizes: sizes(),
+            main_index: 2,
+            batch_size: 8,
+            buffer_warmup: 5,
+            replay_capacity: 1000,
+            seed: 3,
+            ..OnlineConfig::default()
+        }
     }
 
     #[test]
@@ -659,13 +722,15 @@ mod tests {
             assert!(lfgp_policy::MainTaskReward::from_safetensors(&bytes, 7).is_err());
             if normalize_obs {
                 // Same seed, same weights: only the normaliser differs, and it is applied.
-                assert!(expected.iter().zip(&plain_rewards).any(|(a, b): (&f32, &f32)| (a - b).abs() > 1e-3), "{expected:?} vs {plain_rewards:?}");
+                assert!(
+                    expected.iter().zip(&plain_rewards).any(|(a, b): (&f32, &f32)| (a - b).abs() > 1e-3),
+                    "{expected:?} vs {plain_rewards:?}"
+                );
             } else {
                 plain_rewards = expected;
             }
         }
     }
-
 
     #[test]
     fn method_names_round_trip() {

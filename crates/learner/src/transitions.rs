@@ -62,7 +62,12 @@ pub struct GapCounts {
 impl GapCounts {
     /// Sum of every transition-losing cause.
     pub fn total(&self) -> u64 {
-        self.missing_observations + self.missing_commands + self.unfinished_episodes + self.orphan_commands + self.stale_messages + self.invalid_commands
+        self.missing_observations
+            + self.missing_commands
+            + self.unfinished_episodes
+            + self.orphan_commands
+            + self.stale_messages
+            + self.invalid_commands
     }
 }
 

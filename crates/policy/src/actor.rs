@@ -17,10 +17,10 @@ use crate::layers::{Activation, Linear, Mlp, Weights};
 use crate::obs_norm::ObsNormalizer;
 use crate::schedulers::SchedulerKind;
 use crate::{ActorCritic as _, ActorCriticConfig, MultitaskActorCritic, Noise};
-use rand::SeedableRng as _;
 use anyhow::{Context as _, Result, anyhow, bail};
 use candle_core::{DType, Device, Tensor};
 use lfgp_core::{ACTION_DIM, OBS_DIM as STATE_DIM};
+use rand::SeedableRng as _;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -344,9 +344,11 @@ mod tests {
     #[test]
     fn a_normalising_actor_acts_on_normalised_states_and_keeps_its_normaliser() {
         let plain = PolicyActor::random(5, 32, 4).unwrap();
-        let rows: Vec<Vec<f32>> = (0..8).map(|k| (0..STATE_DIM).map(|i| ((i * 7 + k * 13) as f32 * 0.11).sin() * (1.0 + i as f32)).collect()).collect();
+        let rows: Vec<Vec<f32>> =
+            (0..8).map(|k| (0..STATE_DIM).map(|i| ((i * 7 + k * 13) as f32 * 0.11).sin() * (1.0 + i as f32)).collect()).collect();
         let norm = ObsNormalizer::fit(rows.iter().map(|r| r.as_slice())).unwrap();
-        let mut tensors: HashMap<String, Tensor> = candle_core::safetensors::load_buffer(&plain.to_safetensors().unwrap(), &Device::Cpu).unwrap();
+        let mut tensors: HashMap<String, Tensor> =
+            candle_core::safetensors::load_buffer(&plain.to_safetensors().unwrap(), &Device::Cpu).unwrap();
         tensors.extend(norm.tensors().unwrap());
         let normalising = PolicyActor::from_tensors(&tensors, 5).unwrap();
         assert_eq!(normalising.normalizer(), Some(&norm));
@@ -403,7 +405,12 @@ mod tests {
     fn dac_policy_tensors(hidden: usize, seed: u64, prefix: &str) -> (crate::DacNets, HashMap<String, Tensor>) {
         let config = crate::DacNetsConfig { hidden, ..crate::DacNetsConfig::default() };
         let nets = crate::DacNets::new(config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed), DType::F32, &Device::Cpu).unwrap();
-        let tensors = nets.critic_vars().into_iter().chain(nets.policy_vars()).map(|(n, v)| (format!("{prefix}{n}"), v.as_tensor().clone())).collect();
+        let tensors = nets
+            .critic_vars()
+            .into_iter()
+            .chain(nets.policy_vars())
+            .map(|(n, v)| (format!("{prefix}{n}"), v.as_tensor().clone()))
+            .collect();
         (nets, tensors)
     }
 
@@ -424,7 +431,8 @@ mod tests {
         }
         // Written back under the DAC names, and read again to the same actions.
         let back = PolicyActor::from_safetensors(&actor.to_safetensors().unwrap(), 1).unwrap();
-        let names: Vec<String> = candle_core::safetensors::load_buffer(&actor.to_safetensors().unwrap(), &Device::Cpu).unwrap().into_keys().collect();
+        let names: Vec<String> =
+            candle_core::safetensors::load_buffer(&actor.to_safetensors().unwrap(), &Device::Cpu).unwrap().into_keys().collect();
         assert!(names.iter().all(|n| n.starts_with("policy.") && n.matches('.').count() == 2), "{names:?}");
         assert_eq!(back.layout(), ActorLayout::SingleMlp);
         assert_eq!(back.mean_action(&state, 0).unwrap(), actor.mean_action(&state, 0).unwrap());
@@ -451,7 +459,8 @@ mod tests {
         // Multitask layout with three-layer heads: trunk 60→8→8, heads 8→5→5→8.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let trunk = Mlp::new(&mut rng, &[60, 8, 8], Activation::Relu, DType::F32, &Device::Cpu).unwrap();
-        let heads: Vec<Mlp> = (0..2).map(|_| Mlp::new(&mut rng, &[8, 5, 5, 8], Activation::Relu, DType::F32, &Device::Cpu).unwrap()).collect();
+        let heads: Vec<Mlp> =
+            (0..2).map(|_| Mlp::new(&mut rng, &[8, 5, 5, 8], Activation::Relu, DType::F32, &Device::Cpu).unwrap()).collect();
         let mut tensors: HashMap<String, Tensor> = trunk.vars("trunk").into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
         for (i, head) in heads.iter().enumerate() {
             tensors.extend(head.vars(&format!("policy.{i}")).into_iter().map(|(n, v)| (n, v.as_tensor().clone())));

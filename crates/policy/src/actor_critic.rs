@@ -87,9 +87,12 @@ impl MultitaskActorCritic {
         // The trunk's ReLU after its last layer is part of the trunk: build it as
         // obs → H → H and apply the final ReLU in `features`.
         let mut trunk = Mlp::new(rng, &[obs_dim, hidden, hidden], relu, dtype, device)?;
-        let policy_heads = (0..tasks).map(|_| Mlp::new(rng, &[hidden, hidden, 2 * action_dim], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
-        let mut q1_heads = (0..tasks).map(|_| Mlp::new(rng, &[hidden + action_dim, hidden, 1], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
-        let mut q2_heads = (0..tasks).map(|_| Mlp::new(rng, &[hidden + action_dim, hidden, 1], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
+        let policy_heads =
+            (0..tasks).map(|_| Mlp::new(rng, &[hidden, hidden, 2 * action_dim], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
+        let mut q1_heads =
+            (0..tasks).map(|_| Mlp::new(rng, &[hidden + action_dim, hidden, 1], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
+        let mut q2_heads =
+            (0..tasks).map(|_| Mlp::new(rng, &[hidden + action_dim, hidden, 1], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
         trunk.add_target()?;
         q1_heads.iter_mut().chain(q2_heads.iter_mut()).try_for_each(Mlp::add_target)?;
         Ok(Self { config, trunk, policy_heads, q1_heads, q2_heads })
@@ -111,7 +114,10 @@ impl MultitaskActorCritic {
     }
 
     fn head_distribution(&self, obs: &Tensor, task: usize) -> Result<SquashedGaussian> {
-        let head = self.policy_heads.get(task).ok_or_else(|| candle_core::Error::Msg(format!("task {task} out of range: the network has {} tasks", self.config.tasks)))?;
+        let head = self
+            .policy_heads
+            .get(task)
+            .ok_or_else(|| candle_core::Error::Msg(format!("task {task} out of range: the network has {} tasks", self.config.tasks)))?;
         let f = self.features(obs, Weights::Detached)?;
         SquashedGaussian::from_head_output(&head.forward(&f, Weights::Detached)?)
     }
@@ -182,7 +188,10 @@ impl ActorCritic for MultitaskActorCritic {
     }
 
     fn policy_head(&self, features: &Tensor, task: usize, view: Weights) -> Result<SquashedGaussian> {
-        let head = self.policy_heads.get(task).ok_or_else(|| candle_core::Error::Msg(format!("task {task} out of range: the network has {} tasks", self.config.tasks)))?;
+        let head = self
+            .policy_heads
+            .get(task)
+            .ok_or_else(|| candle_core::Error::Msg(format!("task {task} out of range: the network has {} tasks", self.config.tasks)))?;
         SquashedGaussian::from_head_output(&head.forward(features, view)?)
     }
 
@@ -203,7 +212,8 @@ impl ActorCritic for MultitaskActorCritic {
     }
 
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
-        let online: std::collections::HashMap<String, Tensor> = self.critic_vars().into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        let online: std::collections::HashMap<String, Tensor> =
+            self.critic_vars().into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
         self.target_tensors().into_iter().map(|(n, t)| (online[&n].clone(), t)).collect()
     }
 }

@@ -116,7 +116,8 @@ impl ActorCritic for DacNets {
     }
 
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
-        let online: std::collections::HashMap<String, Tensor> = self.critic_vars().into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        let online: std::collections::HashMap<String, Tensor> =
+            self.critic_vars().into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
         self.target_tensors().into_iter().map(|(n, t)| (online[&n].clone(), t)).collect()
     }
 }

@@ -105,7 +105,16 @@ impl Linear {
     pub fn forward_relu_concat(&self, x: &Tensor, a: &Tensor, view: Weights) -> Result<Tensor> {
         let (w, b) = (self.weight(view), self.bias(view));
         let (_, fx) = x.dims2()?;
-        let split = x.device().is_cpu() && matches!(x.dtype(), DType::F32 | DType::F64) && x.dtype() == w.dtype() && a.rank() == 2 && !x.track_op() && !w.track_op() && !b.track_op() && fx < self.in_dim() && w.is_contiguous() && b.is_contiguous();
+        let split = x.device().is_cpu()
+            && matches!(x.dtype(), DType::F32 | DType::F64)
+            && x.dtype() == w.dtype()
+            && a.rank() == 2
+            && !x.track_op()
+            && !w.track_op()
+            && !b.track_op()
+            && fx < self.in_dim()
+            && w.is_contiguous()
+            && b.is_contiguous();
         if !split {
             return self.forward_relu(&Tensor::cat(&[x, a], 1)?, view);
         }
@@ -119,7 +128,12 @@ impl Linear {
     /// gradient of untracked inputs) with the ReLU mask fused in. Elsewhere candle's ops.
     fn forward_then(&self, x: &Tensor, view: Weights, relu: bool) -> Result<Tensor> {
         let (w, b) = (self.weight(view), self.bias(view));
-        let fused = x.device().is_cpu() && matches!(x.dtype(), DType::F32 | DType::F64) && x.dtype() == w.dtype() && x.rank() == 2 && w.is_contiguous() && b.is_contiguous();
+        let fused = x.device().is_cpu()
+            && matches!(x.dtype(), DType::F32 | DType::F64)
+            && x.dtype() == w.dtype()
+            && x.rank() == 2
+            && w.is_contiguous()
+            && b.is_contiguous();
         if fused {
             return x.contiguous()?.apply_op3(w, b, LinearOp { relu });
         }
@@ -377,11 +391,7 @@ impl CustomOp1 for ColumnSum {
 /// tanh, almost always the correctly rounded value; libm's scalar `tanhf` dominated the
 /// discriminator's time); elsewhere this is candle's `Tensor::tanh`.
 pub fn tanh(x: &Tensor) -> Result<Tensor> {
-    if x.device().is_cpu() && matches!(x.dtype(), DType::F32 | DType::F64) {
-        x.contiguous()?.apply_op1(Tanh)
-    } else {
-        x.tanh()
-    }
+    if x.device().is_cpu() && matches!(x.dtype(), DType::F32 | DType::F64) { x.contiguous()?.apply_op1(Tanh) } else { x.tanh() }
 }
 
 /// The CPU tanh of [`tanh`].
@@ -490,7 +500,15 @@ impl candle_core::CustomOp3 for LinearOp {
         if self.relu { "lfgp-linear-relu" } else { "lfgp-linear" }
     }
 
-    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout, s3: &CpuStorage, l3: &Layout) -> Result<(CpuStorage, Shape)> {
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
         match (s1, s2, s3) {
             (CpuStorage::F32(x), CpuStorage::F32(w), CpuStorage::F32(b)) => {
                 let (y, shape) = linear_fwd(x, l1, w, l2, b, l3, self.relu)?;
@@ -504,13 +522,21 @@ impl candle_core::CustomOp3 for LinearOp {
         }
     }
 
-    fn bwd(&self, x: &Tensor, w: &Tensor, b: &Tensor, y: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        b: &Tensor,
+        y: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let mut g = grad.contiguous()?;
         if self.relu {
             g = g.apply_op2_no_bwd(y, &ReluMask)?;
         }
         // Only what some variable can receive: detached weights and untracked inputs get none.
-        let gx = if x.track_op() { Some(g.apply_op2_no_bwd(&w.contiguous()?, &HostMatmulOp { lhs_t: false, rhs_t: false })?) } else { None };
+        let gx =
+            if x.track_op() { Some(g.apply_op2_no_bwd(&w.contiguous()?, &HostMatmulOp { lhs_t: false, rhs_t: false })?) } else { None };
         let gw = if w.track_op() { Some(g.apply_op2_no_bwd(&x.contiguous()?, &HostMatmulOp { lhs_t: true, rhs_t: false })?) } else { None };
         let gb = match b.track_op() {
             false => None,
@@ -621,7 +647,9 @@ fn tanh_f32_via_f64(x: f32) -> f32 {
     let k = z - ROUND_MAGIC;
     let r = (y - k * LN2_HI) - k * LN2_LO;
     let mut p = 1.0 / 39_916_800.0;
-    for c in [1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+    for c in
+        [1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0]
+    {
         p = p * r + c;
     }
     // 2^k from the integer in z's low bits (0 ≤ k ≤ 58 here).
@@ -875,7 +903,22 @@ mod tests {
             xs.push(-x);
             b += 97;
         }
-        xs.extend([0.0, -0.0, 1e-30, 0.004, -0.004, 0.0039999, 9.0, 9.1, 20.0, 1e30, f32::MAX, f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE]);
+        xs.extend([
+            0.0,
+            -0.0,
+            1e-30,
+            0.004,
+            -0.004,
+            0.0039999,
+            9.0,
+            9.1,
+            20.0,
+            1e30,
+            f32::MAX,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+        ]);
         let mut ys = xs.clone();
         tanh_f32_in_place(&mut ys);
         let mut off_by_one = 0usize;

@@ -17,11 +17,11 @@ mod actor_critic;
 mod dac_nets;
 mod device;
 mod layers;
-mod noise;
 mod main_task_reward;
-mod squashed_gaussian;
+mod noise;
 pub mod obs_norm;
 pub mod schedulers;
+mod squashed_gaussian;
 
 pub use actor::{ActorLayout, PolicyActor, check_single_task_scheduler};
 pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};

@@ -25,7 +25,9 @@ impl MainTaskReward {
     pub fn from_safetensors(bytes: &[u8], main: usize) -> Result<Option<MainTaskReward>> {
         let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu).context("not a safetensors buffer")?;
         let mut layers = Vec::new();
-        while let (Some(w), Some(b)) = (tensors.get(&format!("disc/disc.{}.weight", layers.len())), tensors.get(&format!("disc/disc.{}.bias", layers.len()))) {
+        while let (Some(w), Some(b)) =
+            (tensors.get(&format!("disc/disc.{}.weight", layers.len())), tensors.get(&format!("disc/disc.{}.bias", layers.len())))
+        {
             layers.push(HostLayer::new(&Linear::from_tensors(&w.to_dtype(DType::F32)?, &b.to_dtype(DType::F32)?)?)?);
         }
         if layers.is_empty() {

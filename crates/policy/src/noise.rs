@@ -55,7 +55,8 @@ impl Noise {
         let n = shape.elem_count();
         match dtype {
             DType::F64 => Tensor::from_vec((0..n).map(|_| self.rng.sample::<f64, _>(StandardNormal)).collect::<Vec<_>>(), shape, device),
-            _ => Tensor::from_vec((0..n).map(|_| self.rng.sample::<f32, _>(StandardNormal)).collect::<Vec<_>>(), shape, device)?.to_dtype(dtype),
+            _ => Tensor::from_vec((0..n).map(|_| self.rng.sample::<f32, _>(StandardNormal)).collect::<Vec<_>>(), shape, device)?
+                .to_dtype(dtype),
         }
     }
 

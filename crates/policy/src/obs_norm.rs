@@ -57,7 +57,8 @@ impl ObsNormalizer {
             bail!("no rows to fit the observation normaliser on");
         }
         let mean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
-        let scale = sum_sq.iter().zip(&mean).map(|(sq, m)| 1.0 / ((sq / n as f64 - m * m).max(0.0).sqrt() as f32).max(MIN_OBS_STD)).collect();
+        let scale =
+            sum_sq.iter().zip(&mean).map(|(sq, m)| 1.0 / ((sq / n as f64 - m * m).max(0.0).sqrt() as f32).max(MIN_OBS_STD)).collect();
         Ok(ObsNormalizer { shift: mean.into_iter().map(|m| m as f32).collect(), scale })
     }
 
@@ -100,7 +101,9 @@ impl ObsNormalizer {
         };
         match (find(SHIFT_TENSOR), find(SCALE_TENSOR)) {
             (None, None) => Ok(None),
-            (Some(shift), Some(scale)) => Ok(Some(ObsNormalizer { shift: vector(shift, SHIFT_TENSOR)?, scale: vector(scale, SCALE_TENSOR)? })),
+            (Some(shift), Some(scale)) => {
+                Ok(Some(ObsNormalizer { shift: vector(shift, SHIFT_TENSOR)?, scale: vector(scale, SCALE_TENSOR)? }))
+            }
             _ => bail!("the weights hold only one of {SHIFT_TENSOR} and {SCALE_TENSOR}"),
         }
     }
@@ -111,7 +114,21 @@ mod tests {
     use super::*;
 
     fn rows() -> Vec<Vec<f32>> {
-        (0..4).map(|k| (0..NORM_DIM + 1).map(|i| if i == 0 { k as f32 } else if i == 1 { 5.0 } else { (i * k) as f32 * 0.1 }).collect()).collect()
+        (0..4)
+            .map(|k| {
+                (0..NORM_DIM + 1)
+                    .map(|i| {
+                        if i == 0 {
+                            k as f32
+                        } else if i == 1 {
+                            5.0
+                        } else {
+                            (i * k) as f32 * 0.1
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //! figures.
 
 use crate::font::{FONT, register_font};
-use lfgp_learner::evaluation::{EvalResult, EvalRow};
 use lfgp_core::Task;
+use lfgp_learner::evaluation::{EvalResult, EvalRow};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::BTreeMap;
@@ -201,7 +201,11 @@ pub fn plot_evaluation_bars(result: &EvalResult, title: &str, path: &Path) -> Re
             let x = i as f64;
             let colour = if t.task == result.main_task { COLOURS[0] } else { COLOURS[1] };
             chart.draw_series(std::iter::once(Rectangle::new([(x + 0.1, 0.0), (x + 0.9, t.success_rate)], colour.mix(0.8).filled())))?;
-            chart.draw_series(std::iter::once(Text::new(format!("{:.2}", t.success_rate), (x + 0.5, t.success_rate + 0.04), centred(15))))?;
+            chart.draw_series(std::iter::once(Text::new(
+                format!("{:.2}", t.success_rate),
+                (x + 0.5, t.success_rate + 0.04),
+                centred(15),
+            )))?;
             chart.draw_series(std::iter::once(Text::new(t.task.to_string(), (x + 0.5, -0.045), centred(15))))?;
         }
         root.present()?;
@@ -216,8 +220,22 @@ mod tests {
     use lfgp_learner::evaluation::TaskEval;
 
     fn sample_rows() -> Vec<EvalRow> {
-        let row = |env_steps, success_rate, task| EvalRow { env_steps, updates: env_steps - 10_000, method: "lfgp".into(), task, success_rate, mean_return: 1.0, mean_success_step: None, episodes: 50 };
-        vec![row(100_000, 0.34, Task::Stack), row(100_000, 0.0, Task::Reach), row(200_000, 0.5, Task::Stack), row(200_000, 0.5, Task::Reach)]
+        let row = |env_steps, success_rate, task| EvalRow {
+            env_steps,
+            updates: env_steps - 10_000,
+            method: "lfgp".into(),
+            task,
+            success_rate,
+            mean_return: 1.0,
+            mean_success_step: None,
+            episodes: 50,
+        };
+        vec![
+            row(100_000, 0.34, Task::Stack),
+            row(100_000, 0.0, Task::Reach),
+            row(200_000, 0.5, Task::Stack),
+            row(200_000, 0.5, Task::Reach),
+        ]
     }
 
     fn assert_png(path: &Path) {
@@ -252,7 +270,14 @@ mod tests {
             episodes_per_task: 1,
             episode_steps: 1,
             seed: 0,
-            tasks: vec![TaskEval { task: Task::Stack, head: 2, success_rate: 0.4, mean_return: 1.0, mean_success_step: None, episodes: vec![] }],
+            tasks: vec![TaskEval {
+                task: Task::Stack,
+                head: 2,
+                success_rate: 0.4,
+                mean_return: 1.0,
+                mean_success_step: None,
+                episodes: vec![],
+            }],
         };
         let bars = dir.join("bars.png");
         plot_evaluation_bars(&result, "lfgp at 100k steps", &bars).unwrap();

@@ -41,10 +41,12 @@ const TRAY_RIM_Z: f64 = scene::TRAY_RIM_Z;
 /// Slots: square side (m), floor height (m), and centres (x, y) of blue's and green's slot (m).
 const SLOT_SIZE: f64 = scene::SLOT_SIDE;
 const SLOT_FLOOR_Z: f64 = scene::TRAY_FLOOR_Z - scene::SLOT_DEPTH;
-const SLOT_CENTRES: [(f64, f64); 2] = [(scene::SLOT_CENTRES[0][0], scene::SLOT_CENTRES[0][1]), (scene::SLOT_CENTRES[1][0], scene::SLOT_CENTRES[1][1])];
+const SLOT_CENTRES: [(f64, f64); 2] =
+    [(scene::SLOT_CENTRES[0][0], scene::SLOT_CENTRES[0][1]), (scene::SLOT_CENTRES[1][0], scene::SLOT_CENTRES[1][1])];
 /// Zones (visual only): square side (m) and centres (x, y) of the blue and green zone (m).
 const ZONE_SIZE: f64 = scene::ZONE_SIDE;
-const ZONE_CENTRES: [(f64, f64); 2] = [(scene::ZONE_CENTRES[0][0], scene::ZONE_CENTRES[0][1]), (scene::ZONE_CENTRES[1][0], scene::ZONE_CENTRES[1][1])];
+const ZONE_CENTRES: [(f64, f64); 2] =
+    [(scene::ZONE_CENTRES[0][0], scene::ZONE_CENTRES[0][1]), (scene::ZONE_CENTRES[1][0], scene::ZONE_CENTRES[1][1])];
 /// Height (m) of the band drawn on the floor to mark a zone in the side view, and zone fill opacity.
 const ZONE_BAND_H: f64 = 0.005;
 const ZONE_ALPHA: f64 = 0.16;
@@ -103,9 +105,7 @@ pub fn render_png(trace: &EpisodeTrace, path: &Path) -> Result<(), RenderError> 
     }
     register_font().map_err(|_| RenderError::Font)?;
     let root = BitMapBackend::new(path, SIZE_PX).into_drawing_area();
-    draw(&root, trace)
-        .and_then(|()| root.present())
-        .map_err(|e| RenderError::Draw { path: path.to_path_buf(), message: e.to_string() })
+    draw(&root, trace).and_then(|()| root.present()).map_err(|e| RenderError::Draw { path: path.to_path_buf(), message: e.to_string() })
 }
 
 type DrawResult<DB, T = ()> = Result<T, DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
@@ -310,9 +310,9 @@ fn draw_gripper<DB: DrawingBackend>(chart: &mut Chart<DB>, trace: &EpisodeTrace,
         }
     }
     let font = TextStyle::from((FONT, 14)).color(&EVENT);
-    let marks = marks.into_iter().map(|(p, label)| {
-        EmptyElement::at(p) + Circle::new((0, 0), 4, EVENT.filled()) + Text::new(label, (5, -16), font.clone())
-    });
+    let marks = marks
+        .into_iter()
+        .map(|(p, label)| EmptyElement::at(p) + Circle::new((0, 0), 4, EVENT.filled()) + Text::new(label, (5, -16), font.clone()));
     chart.draw_series(marks)?;
     Ok(())
 }

@@ -10,7 +10,7 @@
 
 use crate::env::{EnvConfig, PlayEnv, ResetVariant, StepResult};
 use crate::robot::PandaModel;
-use crate::{Result, OBS_DIM};
+use crate::{OBS_DIM, Result};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;

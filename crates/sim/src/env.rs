@@ -7,9 +7,9 @@
 //! gripper closes for `grip ≥ 0` and opens for `grip < 0`.
 
 use crate::layout::{self, OBS_DIM};
-use crate::robot::{solve_ik, tool_target, IkConfig, PandaModel, ARM_DOF, RESET_JOINTS};
+use crate::robot::{ARM_DOF, IkConfig, PandaModel, RESET_JOINTS, solve_ik, tool_target};
 use crate::scene::*;
-use crate::tasks::{task_list, Contacts, StepFacts, Task, TaskTracker};
+use crate::tasks::{Contacts, StepFacts, Task, TaskTracker, task_list};
 use crate::world::{BlockState, PhysicsConfig, SimWorld};
 use crate::{Result, SimError};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -163,7 +163,9 @@ impl PlayEnv {
             uniform(rng, RESET_EE_CENTRE[1], RESET_EE_HALF_RANGE[1]),
             uniform(rng, RESET_EE_CENTRE[2], RESET_EE_HALF_RANGE[2]),
         );
-        let mut block_xy = || [rng.random_range(RESET_BLOCK_XY[0][0]..=RESET_BLOCK_XY[0][1]), rng.random_range(RESET_BLOCK_XY[1][0]..=RESET_BLOCK_XY[1][1])];
+        let mut block_xy = || {
+            [rng.random_range(RESET_BLOCK_XY[0][0]..=RESET_BLOCK_XY[0][1]), rng.random_range(RESET_BLOCK_XY[1][0]..=RESET_BLOCK_XY[1][1])]
+        };
         let blue_xy = block_xy();
         let green_xy = block_xy();
         let (blue_yaw, green_yaw) = (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(0.0..std::f64::consts::TAU));

@@ -11,7 +11,9 @@ pub enum SimError {
     #[error("unknown reset variant '{0}' (expected \"\" or \"unstack_stack\")")]
     UnknownVariant(String),
     /// A task name that does not exist.
-    #[error("unknown task '{0}' (expected one of open_gripper, close_gripper, stack, unstack_stack, bring, insert, lift, reach, move_object, unstack)")]
+    #[error(
+        "unknown task '{0}' (expected one of open_gripper, close_gripper, stack, unstack_stack, bring, insert, lift, reach, move_object, unstack)"
+    )]
     UnknownTask(String),
     /// An action containing NaN or infinity.
     #[error("action {0:?} is not finite")]

@@ -92,7 +92,8 @@ pub fn canonical_cube_rotation(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
         UnitQuaternion::from_euler_angles(0.0, -FRAC_PI_2, 0.0),
     ];
     let down_alignment = |s: &UnitQuaternion<f64>| -((q * s) * Vector3::z()).z;
-    let best = symmetries.iter().max_by(|a, b| down_alignment(a).total_cmp(&down_alignment(b))).copied().unwrap_or_else(UnitQuaternion::identity);
+    let best =
+        symmetries.iter().max_by(|a, b| down_alignment(a).total_cmp(&down_alignment(b))).copied().unwrap_or_else(UnitQuaternion::identity);
     q * best
 }
 
@@ -122,7 +123,9 @@ pub fn check_invariants(obs: &[f32]) -> Vec<String> {
             problems.push(format!("{name} (entries {}..{}) is not the difference of the absolute positions", rel.start, rel.end));
         }
     }
-    for (name, rel, zone, pos) in [("blue zone − blue", BLUE_ZONE_REL, ZONE_CENTRES[0], BLUE_POS), ("green zone − green", GREEN_ZONE_REL, ZONE_CENTRES[1], GREEN_POS)] {
+    for (name, rel, zone, pos) in
+        [("blue zone − blue", BLUE_ZONE_REL, ZONE_CENTRES[0], BLUE_POS), ("green zone − green", GREEN_ZONE_REL, ZONE_CENTRES[1], GREEN_POS)]
+    {
         let (r, p) = (v3(rel.clone()), v3(pos));
         if (0..3).any(|k| (r[k] - (zone[k] as f32 - p[k])).abs() > 1e-5) {
             problems.push(format!("{name} (entries {}..{}) does not point from the block to the zone at {zone:?}", rel.start, rel.end));

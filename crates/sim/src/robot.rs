@@ -115,7 +115,8 @@ impl PandaModel {
     /// Parses a Panda URDF with the link and joint names of the Franka description.
     pub fn from_urdf(text: &str) -> Result<PandaModel> {
         let robot = urdf_rs::read_from_string(text).map_err(|e| SimError::Urdf(e.to_string()))?;
-        let joint = |name: &str| robot.joints.iter().find(|j| j.name == name).ok_or_else(|| SimError::Urdf(format!("joint '{name}' missing")));
+        let joint =
+            |name: &str| robot.joints.iter().find(|j| j.name == name).ok_or_else(|| SimError::Urdf(format!("joint '{name}' missing")));
         let link_model = |name: &str| -> Result<LinkModel> {
             let l = robot.links.iter().find(|l| l.name == name).ok_or_else(|| SimError::Urdf(format!("link '{name}' missing")))?;
             let [ixx, iyy, izz] = [l.inertial.inertia.ixx, l.inertial.inertia.iyy, l.inertial.inertia.izz];
@@ -253,7 +254,13 @@ fn pose_error(target: &Isometry3<f64>, current: &Isometry3<f64>) -> Vector6<f64>
 }
 
 /// Solves for a TCP pose from `q_start`, pulling redundancy towards `q_home`.
-pub fn solve_ik(model: &PandaModel, target: &Isometry3<f64>, q_start: &[f64; ARM_DOF], q_home: &[f64; ARM_DOF], cfg: &IkConfig) -> IkSolution {
+pub fn solve_ik(
+    model: &PandaModel,
+    target: &Isometry3<f64>,
+    q_start: &[f64; ARM_DOF],
+    q_home: &[f64; ARM_DOF],
+    cfg: &IkConfig,
+) -> IkSolution {
     let mut q = *q_start;
     model.clamp(&mut q);
     let lambda2 = cfg.damping * cfg.damping;

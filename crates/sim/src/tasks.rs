@@ -12,7 +12,6 @@
 //! position here is in the robot base frame (base = world − (1.0, −0.7, 0.52), same rotation)
 //! because our observation is. Reference quirks are kept on purpose and marked `Quirk:`.
 
-
 /// A position, velocity or acceleration, base frame.
 type Vec3 = [f32; 3];
 
@@ -31,7 +30,8 @@ const RESTING_CUBE_Z: f32 = scene::BLOCK_REST_Z as f32; // centre of a cube on t
 const BLUE_ZONE: [f64; 3] = scene::ZONE_CENTRES[0];
 const BLUE_COASTER_POS: Vec3 = [BLUE_ZONE[0] as f32, BLUE_ZONE[1] as f32, BLUE_ZONE[2] as f32]; // Bring success target (world z 0.645)
 // Inserted cube, Insert target and goal: its centre half a block above the slot's bottom.
-const BLUE_SLOT_CUBE_POS: Vec3 = [BLUE_ZONE[0] as f32, BLUE_ZONE[1] as f32, (scene::TRAY_FLOOR_Z - scene::SLOT_DEPTH + scene::BLOCK_SIZE / 2.0) as f32];
+const BLUE_SLOT_CUBE_POS: Vec3 =
+    [BLUE_ZONE[0] as f32, BLUE_ZONE[1] as f32, (scene::TRAY_FLOOR_Z - scene::SLOT_DEPTH + scene::BLOCK_SIZE / 2.0) as f32];
 const BLUE_BRING_GOAL: Vec3 = [BLUE_ZONE[0] as f32, BLUE_ZONE[1] as f32, RESTING_CUBE_Z]; // Bring reward goal: resting over the coaster
 const EE_POS_MIN: Vec3 = [scene::EE_LIMITS[0][0] as f32, scene::EE_LIMITS[1][0] as f32, scene::EE_LIMITS[2][0] as f32]; // EE limits (insert tray)
 const EE_POS_MAX: Vec3 = [scene::EE_LIMITS[0][1] as f32, scene::EE_LIMITS[1][1] as f32, scene::EE_LIMITS[2][1] as f32];
@@ -83,10 +83,10 @@ const MOVE_NEAR_RADIUS: f32 = 0.04; // m, speed and acceleration terms need d be
 const MOVE_ACCELERATION_PENALTY_GAIN: f32 = 0.1; // s²/m
 const MOVE_ACCELERATION_CLIP: f32 = 1.5; // m/s²
 
-pub use lfgp_core::tasks::{task_list, unstack_stack_expert_tasks, Task};
 use crate::scene;
-use lfgp_core::{action, observation};
 use lfgp_core::OBS_DIM;
+pub use lfgp_core::tasks::{Task, task_list, unstack_stack_expert_tasks};
+use lfgp_core::{action, observation};
 
 /// Consecutive steps the condition must hold: 12 (0.5 s), or 22 (1.0 s) for Move-Object. The
 /// reference fires when (t − t0) · 0.05 s > hold time, and 10 · 0.05 == 0.5 in floating point,
@@ -202,29 +202,20 @@ pub fn condition(task: Task, facts: &StepFacts) -> bool {
         Task::OpenGripper => grip < 0.0 && gripper_still_near_cube(&now),
         Task::CloseGripper => grip > 0.0 && gripper_still_near_cube(&now),
         // Decision: the Unstack-Stack main task succeeds like Stack (green may touch the tray).
-        Task::Stack | Task::UnstackStack => {
-            contacts.blue_green && !contacts.blue_tray && !contacts.blue_robot
-        }
+        Task::Stack | Task::UnstackStack => contacts.blue_green && !contacts.blue_tray && !contacts.blue_robot,
         Task::Bring => distance(now.blue, BLUE_COASTER_POS) < BRING_SUCCESS_RADIUS && blue_placed,
-        Task::Insert => {
-            distance(now.blue, BLUE_SLOT_CUBE_POS) < INSERT_SUCCESS_RADIUS && blue_placed
-        }
+        Task::Insert => distance(now.blue, BLUE_SLOT_CUBE_POS) < INSERT_SUCCESS_RADIUS && blue_placed,
         Task::Lift => now.blue_height() >= LIFT_SUCCESS_HEIGHT,
         Task::Reach => now.ee_to_blue() < REACH_SUCCESS_RADIUS,
         Task::MoveObject => {
             // Quirk: the norm is over both cubes' stacked linear accelerations.
             let [bx, by, bz] = facts.blue_acc;
             let [gx, gy, gz] = facts.green_acc;
-            norm(&now.blue_vel) > MOVE_MIN_SPEED
-                && norm(&[bx, by, bz, gx, gy, gz]) < MOVE_MAX_ACCELERATION
+            norm(&now.blue_vel) > MOVE_MIN_SPEED && norm(&[bx, by, bz, gx, gy, gz]) < MOVE_MAX_ACCELERATION
         }
         // Decision (the spec is silent): green resting on the tray, touching it and released. The
         // original env code only tests z_green ≤ table height + 1 mm.
-        Task::Unstack => {
-            (now.green[2] - RESTING_CUBE_Z).abs() < UNSTACK_REST_TOLERANCE
-                && contacts.green_tray
-                && !contacts.green_robot
-        }
+        Task::Unstack => (now.green[2] - RESTING_CUBE_Z).abs() < UNSTACK_REST_TOLERANCE && contacts.green_tray && !contacts.green_robot,
     }
 }
 
@@ -251,15 +242,10 @@ pub fn reward(task: Task, facts: &StepFacts) -> f32 {
         Task::Insert => bring_reward(&before, grip, BLUE_SLOT_CUBE_POS, INSERT_CLOSE_THRESHOLD),
         Task::Lift => lift_reward(&after, action),
         Task::Reach => {
-            1.0 - (TANH_DISTANCE_GAIN * after.ee_to_blue()).tanh()
-                + position_limit_penalty(&after, action)
-                + unstack_penalty(&after)
+            1.0 - (TANH_DISTANCE_GAIN * after.ee_to_blue()).tanh() + position_limit_penalty(&after, action) + unstack_penalty(&after)
         }
         Task::MoveObject => move_reward(&after, action, facts.blue_acc),
-        Task::Unstack => {
-            indicator(before.green_on_tray())
-                + NEAR_BONUS * indicator(before.ee_to_green() <= NEAR_CUBE_RADIUS)
-        }
+        Task::Unstack => indicator(before.green_on_tray()) + NEAR_BONUS * indicator(before.ee_to_green() <= NEAR_CUBE_RADIUS),
     }
 }
 
@@ -292,8 +278,7 @@ fn grasping_blue(now: &Snapshot, action: &[f32; 4]) -> bool {
 /// Open/Close: `([commanded] − 0.5‖a_xyz‖) · [d ≤ R to either cube]`, plus the limit penalty.
 fn gripper_reward(now: &Snapshot, action: &[f32; 4], commanded: bool) -> f32 {
     let near = now.ee_to_blue().min(now.ee_to_green()) <= NEAR_CUBE_RADIUS;
-    (indicator(commanded) - ACTION_MAGNITUDE_GAIN * norm(&action[..3])) * indicator(near)
-        + position_limit_penalty(now, action)
+    (indicator(commanded) - ACTION_MAGNITUDE_GAIN * norm(&action[..3])) * indicator(near) + position_limit_penalty(now, action)
 }
 
 /// Stack_0: lift blue over green, settle it, open and move away.
@@ -317,20 +302,16 @@ fn stack_reward(now: &Snapshot, action: &[f32; 4]) -> f32 {
     } else {
         0.0
     };
-    (stack_close + settled_bonus + lift_bonus + grasp_bonus + open_bonus)
-        * indicator(ee_to_blue <= NEAR_CUBE_RADIUS)
-        + unstack_penalty(now)
+    (stack_close + settled_bonus + lift_bonus + grasp_bonus + open_bonus) * indicator(ee_to_blue <= NEAR_CUBE_RADIUS) + unstack_penalty(now)
 }
 
 /// Bring_0 / Insert_0: blue towards `goal`, then open and move away.
 fn bring_reward(now: &Snapshot, grip: f32, goal: Vec3, threshold: f32) -> f32 {
     let ee_to_blue = now.ee_to_blue();
-    let bring_term =
-        closeness(threshold, now.blue, goal) * indicator(ee_to_blue <= NEAR_CUBE_RADIUS);
+    let bring_term = closeness(threshold, now.blue, goal) * indicator(ee_to_blue <= NEAR_CUBE_RADIUS);
     // Quirk: the reference does not gate this bonus on the reward radius.
-    let brought_bonus = BROUGHT_BONUS
-        * indicator(distance(now.blue, goal) < threshold && grip < 0.0)
-        * (ee_to_blue / ARM_AWAY_SCALE).clamp(0.0, 1.0);
+    let brought_bonus =
+        BROUGHT_BONUS * indicator(distance(now.blue, goal) < threshold && grip < 0.0) * (ee_to_blue / ARM_AWAY_SCALE).clamp(0.0, 1.0);
     bring_term + brought_bonus
 }
 
@@ -466,14 +447,7 @@ mod tests {
         }
         fn facts(&self, action: [f32; 4]) -> StepFacts {
             let (obs, contacts) = (self.obs(), Contacts::default());
-            StepFacts {
-                obs_before: obs,
-                obs,
-                action,
-                contacts,
-                blue_acc: [0.0; 3],
-                green_acc: [0.0; 3],
-            }
+            StepFacts { obs_before: obs, obs, action, contacts, blue_acc: [0.0; 3], green_acc: [0.0; 3] }
         }
         fn reward(&self, task: Task, action: [f32; 4]) -> f32 {
             reward(task, &self.facts(action))

@@ -8,7 +8,7 @@
 //! coupled fingers so a grasped block does not drift sideways, and finger pads of friction 0.25
 //! ([`PAD_FRICTION`]) so that a squeeze squares a turned block, as parallel pads do.
 
-use crate::robot::{link, PandaModel, Shape, ARM_DOF};
+use crate::robot::{ARM_DOF, PandaModel, Shape, link};
 use crate::scene::*;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
@@ -204,18 +204,19 @@ impl SimWorld {
 
         // The robot: a fixed root and a chain of multibody joints.
         let robot_groups = InteractionGroups::new(ROBOT_GROUP, TRAY_GROUP | BLOCK_GROUP, InteractionTestMode::And);
-        let add_colliders = |world: &mut PhysicsWorld, body: RigidBodyHandle, index: usize, offset: &Isometry3<f64>, t: u128, friction: f64| {
-            for (pose, shape) in &model.links[index].collisions {
-                let c = shape_collider(shape)
-                    .position(to_pose(&(offset * pose)))
-                    .density(0.0)
-                    .friction(friction as Real)
-                    .friction_combine_rule(CoefficientCombineRule::Multiply)
-                    .collision_groups(robot_groups)
-                    .user_data(t);
-                world.insert_collider(c, Some(body));
-            }
-        };
+        let add_colliders =
+            |world: &mut PhysicsWorld, body: RigidBodyHandle, index: usize, offset: &Isometry3<f64>, t: u128, friction: f64| {
+                for (pose, shape) in &model.links[index].collisions {
+                    let c = shape_collider(shape)
+                        .position(to_pose(&(offset * pose)))
+                        .density(0.0)
+                        .friction(friction as Real)
+                        .friction_combine_rule(CoefficientCombineRule::Multiply)
+                        .collision_groups(robot_groups)
+                        .user_data(t);
+                    world.insert_collider(c, Some(body));
+                }
+            };
         let root = world.insert_body(RigidBodyBuilder::fixed());
         add_colliders(&mut world, root, 0, &Isometry3::identity(), tag::ARM, ARM_FRICTION);
         let mut parent = root;
@@ -229,7 +230,8 @@ impl SimWorld {
                 let hand_com = model.link7_to_hand * nalgebra::Point3::from(hand.com);
                 mprops = mprops + MassProperties::new(to_vec(&hand_com.coords), hand.mass as Real, to_vec(&hand.inertia));
             }
-            let body = world.insert_body(RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false).additional_mass_properties(mprops));
+            let body =
+                world.insert_body(RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false).additional_mass_properties(mprops));
             add_colliders(&mut world, body, child_index, &Isometry3::identity(), tag::ARM, ARM_FRICTION);
             let basis = GenericJoint::complete_ang_frame(to_vec(&joint.axis));
             // (A kinematic arm would track exactly, but rapier 0.36 panics when kinematic and
@@ -249,7 +251,9 @@ impl SimWorld {
         let mut fingers = Vec::new();
         for (k, joint) in model.fingers.iter().enumerate() {
             let index = link::LEFT_FINGER + k;
-            let body = world.insert_body(RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false).additional_mass_properties(mass_properties(model, index)));
+            let body = world.insert_body(
+                RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false).additional_mass_properties(mass_properties(model, index)),
+            );
             add_colliders(&mut world, body, index, &Isometry3::identity(), tag::GRIPPER, PAD_FRICTION);
             let basis = GenericJoint::complete_ang_frame(to_vec(&joint.axis));
             let j = GenericJointBuilder::new(JointAxesMask::LOCKED_PRISMATIC_AXES)
@@ -262,7 +266,8 @@ impl SimWorld {
             fingers.push(body);
         }
 
-        let link_id = |world: &PhysicsWorld, b: RigidBodyHandle| *world.multibody_joints.rigid_body_link(b).expect("inserted as a multibody link");
+        let link_id =
+            |world: &PhysicsWorld, b: RigidBodyHandle| *world.multibody_joints.rigid_body_link(b).expect("inserted as a multibody link");
         let arm_links: [usize; ARM_DOF] = std::array::from_fn(|i| link_id(&world, arm_bodies[i]).id);
         let finger_links = [link_id(&world, fingers[0]).id, link_id(&world, fingers[1]).id];
         let multibody = link_id(&world, link7).multibody;
@@ -476,7 +481,12 @@ impl SimWorld {
     pub fn block(&self, index: usize) -> BlockState {
         let b = self.body(self.blocks[index]);
         let pose = from_pose(b.position());
-        BlockState { position: pose.translation.vector, rotation: pose.rotation, linvel: from_vec(b.linvel()), angvel: from_vec(b.angvel()) }
+        BlockState {
+            position: pose.translation.vector,
+            rotation: pose.rotation,
+            linvel: from_vec(b.linvel()),
+            angvel: from_vec(b.angvel()),
+        }
     }
 
     /// Teleports a block (0 blue, 1 green) to a pose, at rest.
@@ -569,7 +579,10 @@ mod tests {
         let cfg = EnvConfig { tasks: crate::tasks::task_list(Task::Insert), ..EnvConfig::default() };
         let mut env = PlayEnv::new(cfg, 3).expect("the robot model loads");
         env.reset(3, ResetVariant::Default);
-        let block = Isometry3::from_parts(Translation3::new(0.0, 0.5, BLOCK_REST_Z), UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw_deg.to_radians()));
+        let block = Isometry3::from_parts(
+            Translation3::new(0.0, 0.5, BLOCK_REST_Z),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw_deg.to_radians()),
+        );
         env.set_block_pose(0, &block);
         env.set_block_pose(1, &Isometry3::from_parts(Translation3::new(-0.1, 0.62, BLOCK_REST_Z), UnitQuaternion::identity()));
         let grasp = [0.0, 0.5, BLOCK_REST_Z + 0.01];

@@ -2,9 +2,9 @@
 //! block aligned over its slot goes in (and 2 mm off it does not), a stacked block stays, and each
 //! task's success fires on the motion that should trigger it and not on the obvious near miss.
 
-use lfgp_sim::motion::{pick_and_place, Waypoint, WaypointFollower};
+use lfgp_sim::motion::{Waypoint, WaypointFollower, pick_and_place};
 use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE, SLOT_CENTRES, ZONE_CENTRES};
-use lfgp_sim::{layout, EnvConfig, PlayEnv, ResetVariant, StepResult, Task, OBS_DIM};
+use lfgp_sim::{EnvConfig, OBS_DIM, PlayEnv, ResetVariant, StepResult, Task, layout};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn env_for(main: Task) -> PlayEnv {
@@ -124,7 +124,8 @@ fn reach_lift_bring_open_and_close_fire_on_their_motions_only() {
         let blue = [0.03, 0.5, BLOCK_REST_Z];
         place(&mut env, blue, [-0.1, 0.6, BLOCK_REST_Z]);
         let target = [blue[0], blue[1], blue[2] + stop_short];
-        let mut go = WaypointFollower::new(vec![Waypoint::new([blue[0], blue[1], blue[2] + 0.06], false, 1), Waypoint::new(target, false, 20)]);
+        let mut go =
+            WaypointFollower::new(vec![Waypoint::new([blue[0], blue[1], blue[2] + 0.06], false, 1), Waypoint::new(target, false, 20)]);
         let steps = follow(&mut env, &mut go, 200);
         assert_eq!(steps.iter().any(|r| success(&env, r, Task::Reach)), expect, "reach, {stop_short} m short");
     }
@@ -192,7 +193,9 @@ fn observation_invariants_hold_over_a_random_episode() {
         assert_eq!(&obs[10..12], &before[6..8], "t−1 reading is the previous reading");
         // Mid-segment, away from the EE box walls (where the tool stops within a step), the
         // reported tool velocity matches the finite difference of positions.
-        let inside = |o: &[f32; OBS_DIM]| lfgp_sim::scene::EE_LIMITS.iter().enumerate().all(|(i, [lo, hi])| (o[i] as f64) > lo + 0.012 && (o[i] as f64) < hi - 0.012);
+        let inside = |o: &[f32; OBS_DIM]| {
+            lfgp_sim::scene::EE_LIMITS.iter().enumerate().all(|(i, [lo, hi])| (o[i] as f64) > lo + 0.012 && (o[i] as f64) < hi - 0.012)
+        };
         if k % 15 >= 5 && k % 15 <= 13 && inside(&obs) && inside(&before) {
             let fd = (v3(&obs, layout::EE_POS) - v3(&before, layout::EE_POS)) / 0.05;
             max_velocity_gap = max_velocity_gap.max((fd - v3(&obs, layout::EE_VEL)).norm());

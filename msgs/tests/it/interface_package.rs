@@ -31,7 +31,12 @@ fn cmakelists_lists_exactly_the_interface_files() {
     listed.sort();
     assert_eq!(listed, interface_files());
     assert!(call.contains("DEPENDENCIES std_msgs"));
-    for needed in ["find_package(ament_cmake REQUIRED)", "find_package(rosidl_default_generators REQUIRED)", "find_package(std_msgs REQUIRED)", "ament_package()"] {
+    for needed in [
+        "find_package(ament_cmake REQUIRED)",
+        "find_package(rosidl_default_generators REQUIRED)",
+        "find_package(std_msgs REQUIRED)",
+        "ament_package()",
+    ] {
         assert!(cmake.contains(needed), "CMakeLists.txt lacks {needed}");
     }
 }

@@ -2,17 +2,12 @@
 //! computed independently (rosbags 0.11.9's Jazzy type store) and are kept in
 //! `tests/data/rihs01-jazzy.json`.
 
-use lfgp_msgs::{type_hash, RosMessage};
+use lfgp_msgs::{RosMessage, type_hash};
 
 fn vectors() -> Vec<(String, String)> {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/rihs01-jazzy.json")).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
-    json["hashes"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .map(|(k, v)| (k.clone(), v.as_str().unwrap().to_string()))
-        .collect()
+    json["hashes"].as_object().unwrap().iter().map(|(k, v)| (k.clone(), v.as_str().unwrap().to_string())).collect()
 }
 
 #[test]

@@ -2,10 +2,10 @@
 //! Expected bytes are written out by hand here from the CDR rules (XCDR1, little endian,
 //! alignment from the byte after the 4-byte encapsulation header, no trailing padding).
 
+use lfgp_msgs::builtin_interfaces::msg::Time;
 use lfgp_msgs::msg::{Command, Observation, StepId};
 use lfgp_msgs::std_msgs::msg::{Header, String as StringMsg};
-use lfgp_msgs::builtin_interfaces::msg::Time;
-use lfgp_msgs::{cdr, schema, RosMessage};
+use lfgp_msgs::{RosMessage, cdr, schema};
 
 fn cdr_string(out: &mut Vec<u8>, s: &str) {
     while (out.len() - 4) % 4 != 0 {

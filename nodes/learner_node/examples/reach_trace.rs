@@ -43,7 +43,10 @@ fn main() -> Result<()> {
             }
         }
         holds += usize::from(longest >= 12);
-        println!("episode {episode}: closest {:.1} cm, longest run inside 1.5 cm {longest} steps; every 10 steps, cm (block - tool):{trace}", closest * 100.0);
+        println!(
+            "episode {episode}: closest {:.1} cm, longest run inside 1.5 cm {longest} steps; every 10 steps, cm (block - tool):{trace}",
+            closest * 100.0
+        );
     }
     println!("{holds}/{episodes} episodes held 12 steps inside 1.5 cm");
     Ok(())

@@ -91,7 +91,12 @@ pub fn device(s: &RunSettings) -> Result<Device> {
     let ordinal = match s.device.as_str() {
         "cpu" => None,
         "cuda" => Some(0),
-        other => Some(other.strip_prefix("cuda:").and_then(|n| n.parse().ok()).ok_or_else(|| anyhow!("device must be cpu, cuda or cuda:N, not {other:?}"))?),
+        other => Some(
+            other
+                .strip_prefix("cuda:")
+                .and_then(|n| n.parse().ok())
+                .ok_or_else(|| anyhow!("device must be cpu, cuda or cuda:N, not {other:?}"))?,
+        ),
     };
     lfgp_policy::select_device(ordinal).map_err(|e| anyhow!("device {:?}: {e}", s.device))
 }
@@ -113,7 +118,12 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
         if let Some(json) = state.extra.get("scheduler").and_then(|v| v.as_str()) {
             scheduler = AnyScheduler::from_json(json).context("the checkpoint's scheduler state does not parse")?;
         }
-        log::info!("resumed from {} at {} env steps, {} updates", s.out_dir.join("checkpoint").display(), state.env_steps, trainer.updates());
+        log::info!(
+            "resumed from {} at {} env steps, {} updates",
+            s.out_dir.join("checkpoint").display(),
+            state.env_steps,
+            trainer.updates()
+        );
     }
     // The acting head index of each scheduler task within the learned tasks.
     let learned = &s.tasks;
@@ -159,7 +169,11 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
                 head = head_of(scheduler.tasks()[decision.index]);
             }
             let explore = trainer.state().env_steps < s.exploration_steps;
-            let action: [f32; 4] = if explore { std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0)) } else { actor.sample_action(&obs, head, &mut noise)? };
+            let action: [f32; 4] = if explore {
+                std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0))
+            } else {
+                actor.sample_action(&obs, head, &mut noise)?
+            };
             let result = env.step(action)?;
             let last = step + 1 == s.episode_steps || result.truncated;
             let t = Transition {
@@ -189,14 +203,19 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
                 format!(
                     "updates {}, episode {episode}{}{last_eval_line}",
                     trainer.updates(),
-                    m.map(|m| format!(", critic loss {:.3}, disc bce {:.3}, reward {:.2}", m.sac.critic_loss, m.disc_bce, m.reward_mean)).unwrap_or_default()
+                    m.map(|m| format!(", critic loss {:.3}, disc bce {:.3}, reward {:.2}", m.sac.critic_loss, m.disc_bce, m.reward_mean))
+                        .unwrap_or_default()
                 )
             });
             if last || steps >= s.total_env_steps {
                 break;
             }
         }
-        let rewards = if scheduler.kind() == SchedulerKind::Learned { trainer.main_task_rewards(&episode_obs, &episode_actions)? } else { Vec::new() };
+        let rewards = if scheduler.kind() == SchedulerKind::Learned {
+            trainer.main_task_rewards(&episode_obs, &episode_actions)?
+        } else {
+            Vec::new()
+        };
         scheduler.end_episode(&rewards)?;
         episode += 1;
         let due = s.checkpoint_every_updates > 0 && trainer.updates() >= updates_at_checkpoint + s.checkpoint_every_updates;
@@ -206,7 +225,8 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
         }
     }
     save(&mut trainer, s, &scheduler, last_eval)?;
-    std::fs::write(s.out_dir.join("actor.safetensors"), trainer.actor_safetensors()?).with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
+    std::fs::write(s.out_dir.join("actor.safetensors"), trainer.actor_safetensors()?)
+        .with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
     Ok(RunSummary {
         env_steps: trainer.state().env_steps,
         updates: trainer.updates(),
@@ -224,14 +244,22 @@ fn save(trainer: &mut OnlineTrainer, s: &RunSettings, scheduler: &AnyScheduler, 
 
 /// The acting tensors of a BC network as actor safetensors.
 fn bc_actor<N: ActorCritic>(net: &N) -> Result<Vec<u8>> {
-    let tensors = net.critic_vars().into_iter().chain(net.policy_vars()).map(|(n, v)| (format!("net/{n}"), v.as_tensor().clone())).collect();
+    let tensors =
+        net.critic_vars().into_iter().chain(net.policy_vars()).map(|(n, v)| (format!("net/{n}"), v.as_tensor().clone())).collect();
     Ok(actor_safetensors_from(tensors)?)
 }
 
 /// Trains `bc` for its configured updates, handing the actor to `sink` at every evaluation
 /// point (BC has no env steps: its curves are drawn against updates, the LfGP cadence), with a
 /// progress bar of updates.
-fn train_bc<N: ActorCritic>(bc: &mut BcLearner<N>, s: &RunSettings, experts: &ExpertBuffers, rng: &mut rand_chacha::ChaCha8Rng, sink: &mut dyn EvalSink, evaluations: &mut u64) -> Result<()> {
+fn train_bc<N: ActorCritic>(
+    bc: &mut BcLearner<N>,
+    s: &RunSettings,
+    experts: &ExpertBuffers,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    sink: &mut dyn EvalSink,
+    evaluations: &mut u64,
+) -> Result<()> {
     let as_learner_error = |e: anyhow::Error| lfgp_learner::LearnerError::Config(format!("{e:#}"));
     let mut progress = Progress::new(&format!("{} on {}", s.method.name(), s.main.name()), "updates", s.bc.total_updates);
     let last_eval = std::cell::RefCell::new(String::new());
@@ -291,7 +319,12 @@ pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) 
                     progress.set(epoch as u64 + 1, || format!("validation loss {loss:.5}, best {:.5} at epoch {}", best.0, best.1));
                 })?;
                 progress.finish();
-                log::info!("BC stopped after {} epochs (best epoch {}, validation loss {:.5})", report.validation_losses.len(), report.best_epoch, report.best_validation_loss);
+                log::info!(
+                    "BC stopped after {} epochs (best epoch {}, validation loss {:.5})",
+                    report.validation_losses.len(),
+                    report.best_epoch,
+                    report.best_validation_loss
+                );
                 sink.evaluate(&bc_actor(bc.net())?, bc.updates(), bc.updates())?;
                 evaluations += 1;
             } else {
@@ -302,6 +335,7 @@ pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) 
         }
         other => return Err(anyhow!("{} is not a BC method", other.name())),
     }
-    std::fs::write(s.out_dir.join("actor.safetensors"), actor).with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
+    std::fs::write(s.out_dir.join("actor.safetensors"), actor)
+        .with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
     Ok(RunSummary { env_steps: 0, updates, episodes: 0, evaluations, seconds: started.elapsed().as_secs_f64(), stopped: false })
 }

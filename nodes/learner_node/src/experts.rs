@@ -64,7 +64,9 @@ pub fn expert_bags(s: &RunSettings, stop: &Arc<AtomicBool>) -> Result<Vec<PathBu
 
 /// Per-task expert buffers, in the run's task order, from `bags`.
 pub fn load_expert_buffers(s: &RunSettings, bags: &[PathBuf]) -> Result<ExpertBuffers> {
-    let data = lfgp_bags::read_expert_buffers(bags).with_context(|| format!("cannot read expert data from {}", bags.iter().map(|b| b.display().to_string()).collect::<Vec<_>>().join(", ")))?;
+    let data = lfgp_bags::read_expert_buffers(bags).with_context(|| {
+        format!("cannot read expert data from {}", bags.iter().map(|b| b.display().to_string()).collect::<Vec<_>>().join(", "))
+    })?;
     let labels: Vec<&str> = s.tasks.iter().map(|t| t.name()).collect();
     let buffers = ExpertBuffers::from_expert_data(&data, &labels).context("the expert bags do not cover the run's tasks")?;
     log::info!("expert data: {} transitions over {} task(s)", buffers.transitions(), buffers.tasks());

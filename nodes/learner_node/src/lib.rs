@@ -13,10 +13,10 @@
 //!   update-to-data ratio, `policy_checkpoint` and `eval` out, run checkpoints for restarts.
 #![warn(missing_docs)]
 
-pub mod settings;
-pub mod experts;
 pub mod experiment;
+pub mod experts;
 pub mod node;
 pub mod report;
+pub mod settings;
 
 pub use settings::{RunSettings, param_specs};

@@ -129,7 +129,8 @@ pub async fn serve(node: &mut RosNode, settings: RunSettings, sink: Box<dyn Eval
     let stop = Arc::new(AtomicBool::new(false));
     let bags = crate::experts::expert_bags(&settings, &stop)?;
     let experts = crate::experts::load_expert_buffers(&settings, &bags)?;
-    let namespaces: Vec<String> = if settings.actors.is_empty() { vec![node.identity().namespace.clone()] } else { settings.actors.clone() };
+    let namespaces: Vec<String> =
+        if settings.actors.is_empty() { vec![node.identity().namespace.clone()] } else { settings.actors.clone() };
     let topic = |ns: &str, name: &str| if ns == "/" { format!("/{name}") } else { format!("{}/{name}", ns.trim_end_matches('/')) };
     let mut checkpoint_pubs = Vec::new();
     let mut obs_subs = Vec::new();
@@ -310,7 +311,8 @@ fn train(
     }
     let mut version = trainer.updates();
     // A learned scheduler in the policy nodes needs the discriminator for its rewards.
-    let with_discriminator = s.method == lfgp_learner::trainer::Method::Lfgp && s.scheduler == lfgp_policy::schedulers::SchedulerKind::Learned;
+    let with_discriminator =
+        s.method == lfgp_learner::trainer::Method::Lfgp && s.scheduler == lfgp_policy::schedulers::SchedulerKind::Learned;
     let publish = |trainer: &OnlineTrainer, version: &mut u64| -> Result<()> {
         *version += 1;
         let data = if with_discriminator { trainer.actor_and_discriminator_safetensors()? } else { trainer.actor_safetensors()? };
@@ -379,7 +381,14 @@ fn train(
             let _ = out.send(Outgoing::Eval(point));
             last_eval = steps;
         }
-        progress.set(steps, || format!("updates {} ({} owed), episodes {}{last_eval_line}", trainer.updates(), trainer.owed_updates(), trainer.state().episodes));
+        progress.set(steps, || {
+            format!(
+                "updates {} ({} owed), episodes {}{last_eval_line}",
+                trainer.updates(),
+                trainer.owed_updates(),
+                trainer.state().episodes
+            )
+        });
         if done {
             finished = true;
             break;
@@ -387,7 +396,8 @@ fn train(
     }
     save(&mut trainer, last_eval)?;
     publish(&trainer, &mut version)?;
-    std::fs::write(s.out_dir.join("actor.safetensors"), trainer.actor_safetensors()?).with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
+    std::fs::write(s.out_dir.join("actor.safetensors"), trainer.actor_safetensors()?)
+        .with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
     log::info!(
         "{} at {} env steps, {} updates; checkpoint in {}{}",
         if finished { "finished" } else { "stopped" },

@@ -8,8 +8,8 @@ use crate::experiment::{EvalPoint, EvalSink};
 use crate::settings::RunSettings;
 use anyhow::{Context as _, Result};
 use lfgp_learner::evaluation::{EvalConfig, EvalLog, EvalProgress, EvalResult, evaluate};
-use lfgp_report::plot_learning_curves;
 use lfgp_policy::PolicyActor;
+use lfgp_report::plot_learning_curves;
 use lfgp_sim::Task;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -48,7 +48,17 @@ impl Recorder {
             threads: s.eval_threads.max(1),
         };
         let log = EvalLog::open(&s.out_dir.join(EVAL_CSV))?;
-        Ok(Recorder { config, method: s.method.name().into(), main: s.main, heads: s.tasks.len(), tasks: s.task_names(), out_dir: s.out_dir.clone(), log, last: None, last_result: None })
+        Ok(Recorder {
+            config,
+            method: s.method.name().into(),
+            main: s.main,
+            heads: s.tasks.len(),
+            tasks: s.task_names(),
+            out_dir: s.out_dir.clone(),
+            log,
+            last: None,
+            last_result: None,
+        })
     }
 
     /// The latest evaluation.
@@ -83,8 +93,11 @@ impl EvalSink for Recorder {
         self.log.append(&result.rows(env_steps, updates, &self.method))?;
         plot_learning_curves(self.log.rows(), Some(self.main), &self.out_dir.join(CURVES_PNG))?;
         let table = result.table();
-        std::fs::write(self.out_dir.join(TABLE_MD), format!("Evaluation after {env_steps} env steps, {updates} updates ({}):\n\n{table}", self.method))
-            .with_context(|| format!("cannot write {}", self.out_dir.join(TABLE_MD).display()))?;
+        std::fs::write(
+            self.out_dir.join(TABLE_MD),
+            format!("Evaluation after {env_steps} env steps, {updates} updates ({}):\n\n{table}", self.method),
+        )
+        .with_context(|| format!("cannot write {}", self.out_dir.join(TABLE_MD).display()))?;
         let point = EvalPoint {
             env_steps,
             updates,

@@ -22,24 +22,36 @@ pub fn param_specs() -> Vec<ParamSpec> {
     vec![
         ParamSpec::string("method", "lfgp", "what to train").choices(&Method::NAMES),
         ParamSpec::string("main_task", "stack", "main task; LfGP and multitask BC learn its whole task list").choices(&MAIN_TASKS),
-        ParamSpec::string("scheduler", "wrs_hc", "LfGP's intention scheduler (the policy nodes run it; in process, the launch does)").choices(&SchedulerKind::NAMES),
+        ParamSpec::string("scheduler", "wrs_hc", "LfGP's intention scheduler (the policy nodes run it; in process, the launch does)")
+            .choices(&SchedulerKind::NAMES),
         ParamSpec::int("seed", 0, "seed of the networks, the update noise and, in process, the environment").range(0.0, 9.0e15),
         ParamSpec::int("hidden", 256, "hidden units of the actor-critic (trunk and heads)").range(1.0, 65536.0),
         ParamSpec::int("disc_hidden", 256, "hidden units of the discriminator").range(1.0, 65536.0),
         ParamSpec::int("batch_size", 256, "rows of every batch").range(1.0, 1.0e7),
         ParamSpec::int("buffer_warmup", 25_000, "env steps before the first update").range(0.0, 9.0e15),
-        ParamSpec::int("exploration_steps", 50_000, "env steps of uniform random actions at the start (the policy nodes' exploration_steps)").range(0.0, 9.0e15),
+        ParamSpec::int(
+            "exploration_steps",
+            50_000,
+            "env steps of uniform random actions at the start (the policy nodes' exploration_steps)",
+        )
+        .range(0.0, 9.0e15),
         ParamSpec::double("updates_per_step", 1.0, "updates owed per env step after the warm-up (update-to-data ratio)").range(0.0, 1000.0),
         ParamSpec::int("replay_capacity", 4_000_000, "replay buffer capacity in transitions (no overwrite)").range(1.0, 4.0e9),
         ParamSpec::int("total_env_steps", 2_000_000, "env steps of the whole run (2M; 4M for insert); BC: updates").range(1.0, 9.0e15),
-        ParamSpec::int("bc_updates", 0, "BC methods: updates of the run; 0: total_env_steps (so one file can give LfGP and BC different lengths)").range(0.0, 9.0e15),
+        ParamSpec::int(
+            "bc_updates",
+            0,
+            "BC methods: updates of the run; 0: total_env_steps (so one file can give LfGP and BC different lengths)",
+        )
+        .range(0.0, 9.0e15),
         ParamSpec::int("episode_steps", 360, "control steps per training episode").range(1.0, 1.0e6),
         ParamSpec::int("eval_every_steps", 100_000, "env steps (BC: updates) between evaluations; 0 = only at the end").range(0.0, 9.0e15),
         ParamSpec::int("eval_episodes", 50, "deterministic evaluation episodes per task").range(0.0, 1.0e6),
         ParamSpec::int("eval_episode_steps", 360, "longest evaluation episode (it ends at the first success)").range(1.0, 1.0e6),
         ParamSpec::int("eval_threads", 1, "threads of the in-process evaluation actor").range(1.0, 256.0),
         ParamSpec::int("publish_every_updates", 1000, "updates between policy_checkpoint messages").range(1.0, 9.0e15),
-        ParamSpec::int("checkpoint_every_updates", 10_000, "updates between run checkpoints on disk (0: only at the end)").range(0.0, 9.0e15),
+        ParamSpec::int("checkpoint_every_updates", 10_000, "updates between run checkpoints on disk (0: only at the end)")
+            .range(0.0, 9.0e15),
         ParamSpec::string_array("expert_bags", &[], "demonstration bags; empty: collect them with the scripted experts first"),
         ParamSpec::int("expert_pairs_per_task", 800, "scripted collection: regular pairs per task").range(1.0, 1.0e9),
         ParamSpec::int("expert_extra_final_pairs", 200, "scripted collection: extra final pairs per task").range(0.0, 1.0e9),
@@ -52,11 +64,27 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("gamma", 0.99, "discount").range(0.0, 1.0),
         ParamSpec::double("initial_alpha", 0.01, "initial temperature of every task").range(1e-12, 1.0e6),
         ParamSpec::double("gp_lambda", 10.0, "gradient-penalty weight").range(0.0, 1.0e6),
-        ParamSpec::double("reward_clip", 0.0, "clip the rewards (discriminator logits) to plus or minus this; 0: no clipping, as the reference").range(0.0, 1.0e6),
-        ParamSpec::double("expert_noise", 0.0, "scripted collection: standard deviation of the Gaussian noise on the experts' actions").range(0.0, 2.0),
-        ParamSpec::double("expert_final_proportion", 0.95, "share of each discriminator expert batch drawn from the final (success) transitions").range(0.0, 1.0),
-        ParamSpec::double("expert_sac_rate", 0.1, "initial share of expert rows in each SAC batch (it decays by 0.99999 per update)").range(0.0, 1.0),
-        ParamSpec::bool("normalize_obs", false, "normalise observations by the expert data's mean and spread before every network (not in the reference)"),
+        ParamSpec::double(
+            "reward_clip",
+            0.0,
+            "clip the rewards (discriminator logits) to plus or minus this; 0: no clipping, as the reference",
+        )
+        .range(0.0, 1.0e6),
+        ParamSpec::double("expert_noise", 0.0, "scripted collection: standard deviation of the Gaussian noise on the experts' actions")
+            .range(0.0, 2.0),
+        ParamSpec::double(
+            "expert_final_proportion",
+            0.95,
+            "share of each discriminator expert batch drawn from the final (success) transitions",
+        )
+        .range(0.0, 1.0),
+        ParamSpec::double("expert_sac_rate", 0.1, "initial share of expert rows in each SAC batch (it decays by 0.99999 per update)")
+            .range(0.0, 1.0),
+        ParamSpec::bool(
+            "normalize_obs",
+            false,
+            "normalise observations by the expert data's mean and spread before every network (not in the reference)",
+        ),
         ParamSpec::double("bc_lr", 1e-5, "BC learning rate (AdamW)").range(0.0, 10.0),
         ParamSpec::int("bc_patience", 100, "BC with early stopping: epochs without improvement").range(1.0, 1.0e9),
         ParamSpec::string("out_dir", "runs/experiment", "where checkpoints, eval.csv and the curves go"),
@@ -160,7 +188,12 @@ impl RunSettings {
         let scheduler: SchedulerKind = p.string("scheduler").parse().map_err(|e| anyhow!("{e}"))?;
         let u = |name: &str| p.int(name).max(0) as u64;
         let batch_size = u("batch_size") as usize;
-        let sizes = NetworkSizes { hidden: u("hidden") as usize, disc_hidden: u("disc_hidden") as usize, tasks: tasks.len(), ..NetworkSizes::default() };
+        let sizes = NetworkSizes {
+            hidden: u("hidden") as usize,
+            disc_hidden: u("disc_hidden") as usize,
+            tasks: tasks.len(),
+            ..NetworkSizes::default()
+        };
         let online = OnlineConfig {
             sizes,
             learner: learner_config(p),

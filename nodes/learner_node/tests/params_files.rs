@@ -40,7 +40,12 @@ fn every_experiment_file_is_complete_and_valid() {
             assert_eq!(s.online.learner, lfgp_learner::LearnerConfig::default(), "{}", file.display());
             let defaults = RunSettings::from_params(&resolve(&file, "nobody", param_specs())).unwrap();
             assert_eq!(s.online.learner, defaults.online.learner, "{}", file.display());
-            assert_eq!((s.online.batch_size, s.online.buffer_warmup, s.exploration_steps, s.online.replay_capacity), (256, 25_000, 50_000, 4_000_000), "{}", file.display());
+            assert_eq!(
+                (s.online.batch_size, s.online.buffer_warmup, s.exploration_steps, s.online.replay_capacity),
+                (256, 25_000, 50_000, 4_000_000),
+                "{}",
+                file.display()
+            );
             assert_eq!((s.online.sizes.hidden, s.online.sizes.disc_hidden), (256, 256), "{}", file.display());
             assert_eq!(s.bc.lr, 1e-5, "{}", file.display());
             // The reference's expert sampling, and raw observations.
@@ -65,7 +70,14 @@ fn wrong_values_are_refused_with_the_parameter_named() {
     let dir_scratch = lfgp_test_support::scratch("params");
     let dir = dir_scratch.path().to_path_buf();
     let file = dir.join("bad.yaml");
-    for (text, name) in [("method: ppo", "method"), ("hidden: -3", "hidden"), ("main_task: fly", "main_task"), ("updates_per_step: many", "updates_per_step"), ("expert_noise: -0.1", "expert_noise"), ("reward_clip: -1.0", "reward_clip")] {
+    for (text, name) in [
+        ("method: ppo", "method"),
+        ("hidden: -3", "hidden"),
+        ("main_task: fly", "main_task"),
+        ("updates_per_step: many", "updates_per_step"),
+        ("expert_noise: -0.1", "expert_noise"),
+        ("reward_clip: -1.0", "reward_clip"),
+    ] {
         std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    {text}\n")).unwrap();
         let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
         let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
@@ -82,7 +94,10 @@ fn expert_noise_perturbs_the_collected_demonstrations() {
     let dir = dir_scratch.path().join("expert-noise");
     let collect = |noise: f64| {
         let out = dir.join(format!("noise_{noise}"));
-        let text = format!("/**/learner:\n  ros__parameters:\n    method: lfgp\n    main_task: reach\n    expert_pairs_per_task: 2\n    expert_extra_final_pairs: 0\n    expert_noise: {noise:?}\n    out_dir: {}\n", out.display());
+        let text = format!(
+            "/**/learner:\n  ros__parameters:\n    method: lfgp\n    main_task: reach\n    expert_pairs_per_task: 2\n    expert_extra_final_pairs: 0\n    expert_noise: {noise:?}\n    out_dir: {}\n",
+            out.display()
+        );
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join(format!("noise_{noise}.yaml"));
         std::fs::write(&file, text).unwrap();

@@ -44,7 +44,15 @@ pub fn run(command: BagCommand, ros_args: lfgp_runtime::RosArgs) -> Result<ExitC
             if recover {
                 let report = lfgp_bags::recover(&path)?;
                 for f in &report.files {
-                    eprintln!("{}: {:?}, kept {} chunks / {} messages, dropped {} bytes{}", f.path.display(), f.action, f.chunks_kept, f.messages_kept, f.bytes_dropped, if f.problems.is_empty() { String::new() } else { format!(" ({})", f.problems.join("; ")) });
+                    eprintln!(
+                        "{}: {:?}, kept {} chunks / {} messages, dropped {} bytes{}",
+                        f.path.display(),
+                        f.action,
+                        f.chunks_kept,
+                        f.messages_kept,
+                        f.bytes_dropped,
+                        if f.problems.is_empty() { String::new() } else { format!(" ({})", f.problems.join("; ")) }
+                    );
                 }
                 eprintln!("recovered {} messages; at least {} lost", report.messages_kept(), report.messages_dropped());
             }

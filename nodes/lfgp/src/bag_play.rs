@@ -18,12 +18,12 @@
 //! `--lockstep` (with `--rate` to speed it up): the recorded commands are the labels.
 
 use crate::bag_types::{self, RawPublisher};
-use anyhow::{bail, Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use futures::StreamExt as _;
 use lfgp_bags::{BagReader, Qos};
-use lfgp_msgs::msg::{Command, Observation, StepId};
 use lfgp_msgs::RosMessage;
-use lfgp_runtime::{qos, DdsConfig, NodeSpec, RosArgs, RosNode};
+use lfgp_msgs::msg::{Command, Observation, StepId};
+use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
 use std::collections::{BTreeMap, HashSet};
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -145,7 +145,8 @@ async fn play(args: PlayArgs, ros_args: RosArgs, reader: BagReader) -> Result<Ex
     let spec = NodeSpec { namespace: namespace.clone(), ..NodeSpec::new("bag_player", Vec::new()) };
     let mut node = RosNode::start(&context, spec, ros_args)?;
 
-    let command_topic = channels.iter().find(|(_, ty, _)| lfgp_msgs::registry::normalize(ty) == Command::TYPE_NAME).map(|(t, _, _)| t.clone());
+    let command_topic =
+        channels.iter().find(|(_, ty, _)| lfgp_msgs::registry::normalize(ty) == Command::TYPE_NAME).map(|(t, _, _)| t.clone());
     let mut topics: BTreeMap<String, PlayTopic> = BTreeMap::new();
     for (recorded, type_name, offered) in &channels {
         let selected = args.topics.is_empty() || args.topics.contains(recorded);
@@ -154,10 +155,15 @@ async fn play(args: PlayArgs, ros_args: RosArgs, reader: BagReader) -> Result<Ex
         if !selected || replaced {
             continue;
         }
-        let qos = Qos::parse_offered(offered).map_err(|e| anyhow::anyhow!("{recorded}: {e}"))?.into_iter().next().unwrap_or_else(|| Qos::for_lfgp_topic(recorded));
+        let qos = Qos::parse_offered(offered)
+            .map_err(|e| anyhow::anyhow!("{recorded}: {e}"))?
+            .into_iter()
+            .next()
+            .unwrap_or_else(|| Qos::for_lfgp_topic(recorded));
         let renamed = remaps.get(recorded).cloned().unwrap_or_else(|| recorded.clone());
         let name = node_relative(&renamed, &namespace);
-        let publisher = bag_types::publisher(&mut node, type_name, &name, bag_types::deep_history(bag_types::profile(&qos))).with_context(|| format!("cannot play {recorded}"))?;
+        let publisher = bag_types::publisher(&mut node, type_name, &name, bag_types::deep_history(bag_types::profile(&qos)))
+            .with_context(|| format!("cannot play {recorded}"))?;
         eprintln!("{recorded} ({type_name}) → {}", node.resolve(&name)?);
         topics.insert(recorded.clone(), PlayTopic { recorded: recorded.clone(), type_name: type_name.clone(), publisher });
     }
@@ -252,7 +258,11 @@ async fn play(args: PlayArgs, ros_args: RosArgs, reader: BagReader) -> Result<Ex
             if !args.quiet && last_progress.elapsed() > Duration::from_millis(250) {
                 last_progress = Instant::now();
                 let bag_s = message.log_time.saturating_sub(first_time) as f64 / 1e9;
-                eprint!("\r[play] loop {} · {index}/{total} messages · bag time {bag_s:.1} s · {:.1} s elapsed   ", loops + 1, started.elapsed().as_secs_f64());
+                eprint!(
+                    "\r[play] loop {} · {index}/{total} messages · bag time {bag_s:.1} s · {:.1} s elapsed   ",
+                    loops + 1,
+                    started.elapsed().as_secs_f64()
+                );
                 let _ = std::io::stderr().flush();
             }
         }
@@ -268,7 +278,11 @@ async fn play(args: PlayArgs, ros_args: RosArgs, reader: BagReader) -> Result<Ex
     if !interrupted {
         tokio::time::sleep(Duration::from_millis(500)).await;
     }
-    eprintln!("{}played {published} messages ({loops} loop(s)) in {:.1} s", if interrupted { "interrupted: " } else { "" }, started.elapsed().as_secs_f64());
+    eprintln!(
+        "{}played {published} messages ({loops} loop(s)) in {:.1} s",
+        if interrupted { "interrupted: " } else { "" },
+        started.elapsed().as_secs_f64()
+    );
     println!("bag play messages={published} loops={loops} seconds={:.3} interrupted={interrupted}", started.elapsed().as_secs_f64());
     Ok(ExitCode::SUCCESS)
 }
@@ -279,7 +293,10 @@ mod tests {
 
     #[test]
     fn topics_under_the_bag_namespace_become_relative() {
-        let channels = vec![("/tf".to_string(), "tf2_msgs/msg/TFMessage".to_string()), ("/actor_2/observation".to_string(), "lfgp_msgs/msg/Observation".to_string())];
+        let channels = vec![
+            ("/tf".to_string(), "tf2_msgs/msg/TFMessage".to_string()),
+            ("/actor_2/observation".to_string(), "lfgp_msgs/msg/Observation".to_string()),
+        ];
         let ns = bag_namespace(&channels);
         assert_eq!(ns, "/actor_2");
         assert_eq!(node_relative("/actor_2/observation", &ns), "observation");

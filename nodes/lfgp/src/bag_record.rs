@@ -12,11 +12,11 @@
 //! killed harder leaves chunks that `lfgp bag check --recover` salvages.
 
 use crate::bag_types::{self, RawStream};
-use anyhow::{bail, Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use futures::StreamExt as _;
 use lfgp_bags::{BagWriter, Qos, Topic, WriterOptions};
-use lfgp_teleop_expert::cli::BagWriteArgs;
 use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode};
+use lfgp_teleop_expert::cli::BagWriteArgs;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -82,7 +82,8 @@ pub fn run(args: RecordArgs, ros_args: RosArgs) -> Result<ExitCode> {
 async fn record(args: RecordArgs, options: WriterOptions, ros_args: RosArgs) -> Result<ExitCode> {
     let context = DdsConfig::from_env()?.context()?;
     let mut node = RosNode::start(&context, NodeSpec::new("bag_recorder", Vec::new()), ros_args)?;
-    let names: Vec<String> = if args.all { bag_types::CONTRACT_TOPICS.iter().map(|s| s.to_string()).collect() } else { args.topics.clone() };
+    let names: Vec<String> =
+        if args.all { bag_types::CONTRACT_TOPICS.iter().map(|s| s.to_string()).collect() } else { args.topics.clone() };
     let shutdown = lfgp_runtime::shutdown_signal();
     tokio::pin!(shutdown);
 
@@ -102,7 +103,10 @@ async fn record(args: RecordArgs, options: WriterOptions, ros_args: RosArgs) -> 
                         break t;
                     }
                     if Instant::now() > deadline {
-                        bail!("{resolved} is not a contract topic and no publisher of it was discovered within {} s, so its type is unknown", args.discovery_timeout_s);
+                        bail!(
+                            "{resolved} is not a contract topic and no publisher of it was discovered within {} s, so its type is unknown",
+                            args.discovery_timeout_s
+                        );
                     }
                     tokio::select! {
                         _ = &mut shutdown => return Ok(ExitCode::SUCCESS),
@@ -121,8 +125,15 @@ async fn record(args: RecordArgs, options: WriterOptions, ros_args: RosArgs) -> 
         let qos = Qos::for_lfgp_topic(resolved);
         let schema = lfgp_msgs::schema::ros2msg(type_name).with_context(|| format!("no schema for {type_name}"))?;
         let type_hash = lfgp_msgs::type_hash::rihs01(type_name).with_context(|| format!("no type hash for {type_name}"))?;
-        writer.add_topic_raw(Topic { name: resolved.clone(), type_name: lfgp_msgs::registry::normalize(type_name), schema, type_hash, qos })?;
-        let stream: RawStream = bag_types::subscription(&mut node, type_name, name, bag_types::deep_history(bag_types::profile(&qos))).with_context(|| format!("cannot record {resolved}"))?;
+        writer.add_topic_raw(Topic {
+            name: resolved.clone(),
+            type_name: lfgp_msgs::registry::normalize(type_name),
+            schema,
+            type_hash,
+            qos,
+        })?;
+        let stream: RawStream = bag_types::subscription(&mut node, type_name, name, bag_types::deep_history(bag_types::profile(&qos)))
+            .with_context(|| format!("cannot record {resolved}"))?;
         streams.push(stream.map(move |s| (index, s)).boxed_local());
         resolved_names.push(resolved.clone());
         eprintln!("recording {resolved} ({type_name})");
@@ -178,7 +189,17 @@ async fn record(args: RecordArgs, options: WriterOptions, ros_args: RosArgs) -> 
     for (name, n) in resolved_names.iter().zip(&counts) {
         eprintln!("  {name}: {n} messages");
     }
-    eprintln!("stopped by {reason}: {} messages in {} file(s) → {}", metadata.message_count, metadata.relative_file_paths.len(), args.out.display());
-    println!("bag record messages={} files={} seconds={:.3}", metadata.message_count, metadata.relative_file_paths.len(), started.elapsed().as_secs_f64());
+    eprintln!(
+        "stopped by {reason}: {} messages in {} file(s) → {}",
+        metadata.message_count,
+        metadata.relative_file_paths.len(),
+        args.out.display()
+    );
+    println!(
+        "bag record messages={} files={} seconds={:.3}",
+        metadata.message_count,
+        metadata.relative_file_paths.len(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -4,7 +4,7 @@
 //! encoder and the DDS stack's produce the same bytes for the same value, so a payload survives
 //! bag → wire → bag unchanged; the tests check that byte for byte.
 
-use anyhow::{anyhow, Result};
+use anyhow::{Result, anyhow};
 use futures::Stream;
 use lfgp_bags::{Durability, History, Qos, Reliability};
 use lfgp_msgs::RosMessage;
@@ -54,7 +54,11 @@ pub type RawStream = Pin<Box<dyn Stream<Item = Result<RawSample>>>>;
 type PublisherFn = fn(&mut RosNode, &str, QosProfile) -> Result<Box<dyn RawPublisher>>;
 type SubscriptionFn = fn(&mut RosNode, &str, QosProfile) -> Result<RawStream>;
 
-fn publisher_of<T: RosMessage + ros2_client::Message + std::fmt::Debug>(node: &mut RosNode, topic: &str, qos: QosProfile) -> Result<Box<dyn RawPublisher>> {
+fn publisher_of<T: RosMessage + ros2_client::Message + std::fmt::Debug>(
+    node: &mut RosNode,
+    topic: &str,
+    qos: QosProfile,
+) -> Result<Box<dyn RawPublisher>> {
     Ok(Box::new(TypedPublisher(node.publisher::<T>(topic, qos)?)))
 }
 
@@ -120,8 +124,21 @@ pub fn contract_type(topic: &str) -> Option<&'static str> {
 
 /// The contract's topics a recorder takes with `--all`: relative ones live in the recorder's
 /// namespace, absolute ones are global.
-pub const CONTRACT_TOPICS: &[&str] =
-    &["observation", "command", "task_status", "intention", "policy_checkpoint", "eval", "joint_states", "robot_description", "wrench", "markers", "/tf", "/tf_static", "/clock"];
+pub const CONTRACT_TOPICS: &[&str] = &[
+    "observation",
+    "command",
+    "task_status",
+    "intention",
+    "policy_checkpoint",
+    "eval",
+    "joint_states",
+    "robot_description",
+    "wrench",
+    "markers",
+    "/tf",
+    "/tf_static",
+    "/clock",
+];
 
 /// The DDS profile of a recorded offered QoS ("system default" and "best available" become
 /// what ROS uses by default: reliable, volatile, keep-last 10).

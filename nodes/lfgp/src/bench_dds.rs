@@ -7,11 +7,11 @@
 //! `action = clamp(state[0..4] * action_scale)`, `task` and `source` from its parameters, so a
 //! foreign DDS peer can check that namespace remaps and parameter values took effect.
 
-use anyhow::{bail, Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use futures::StreamExt as _;
 use lfgp_msgs::msg::{Command, Observation, StepId};
 use lfgp_msgs::std_msgs::msg::Header;
-use lfgp_runtime::{qos, DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode};
+use lfgp_runtime::{DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode, qos};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -174,13 +174,20 @@ async fn initiate(args: DdsArgs, ros_args: RosArgs) -> Result<ExitCode> {
         observations.async_publish(obs.clone()).await.map_err(|e| anyhow::anyhow!("cannot publish observation {k}: {e:?}"))?;
         let cmd = loop {
             if sent.elapsed() > round_trip_limit {
-                bail!("no command answered observation {k} within {} ms ({resends} re-sends so far); is a responder running on {}?", args.timeout_ms, node.resolve("command")?);
+                bail!(
+                    "no command answered observation {k} within {} ms ({resends} re-sends so far); is a responder running on {}?",
+                    args.timeout_ms,
+                    node.resolve("command")?
+                );
             }
             // Re-publish the pending observation every 100 ms, as the lockstep contract does.
             match tokio::time::timeout(Duration::from_millis(100), stream.next()).await {
                 Err(_) => {
                     resends += 1;
-                    observations.async_publish(obs.clone()).await.map_err(|e| anyhow::anyhow!("cannot re-publish observation {k}: {e:?}"))?;
+                    observations
+                        .async_publish(obs.clone())
+                        .await
+                        .map_err(|e| anyhow::anyhow!("cannot re-publish observation {k}: {e:?}"))?;
                 }
                 Ok(None) => bail!("the command subscription closed"),
                 Ok(Some(Err(e))) => log::warn!("a command did not decode: {e:?}"),

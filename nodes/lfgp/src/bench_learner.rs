@@ -157,14 +157,28 @@ fn time_torch(args: &LearnerBenchArgs, script: &std::path::Path) -> Result<f64> 
     let out = std::process::Command::new(&python)
         .arg(script)
         .args(["--method", args.method.name()])
-        .args(["--threads", &args.threads.to_string(), "--updates", &args.updates.to_string(), "--warmup", &args.warmup.to_string(), "--batch", &args.batch.to_string()])
+        .args([
+            "--threads",
+            &args.threads.to_string(),
+            "--updates",
+            &args.updates.to_string(),
+            "--warmup",
+            &args.warmup.to_string(),
+            "--batch",
+            &args.batch.to_string(),
+        ])
         .env("OMP_NUM_THREADS", args.threads.to_string())
         .env("MKL_NUM_THREADS", args.threads.to_string())
         .output()
         .with_context(|| format!("cannot run {python} (set LFGP_TORCH_PYTHON to a python that has torch; see --help)"))?;
     let stdout = String::from_utf8_lossy(&out.stdout);
     if !out.status.success() {
-        bail!("the PyTorch reference failed ({}) with {python}: {}{}", out.status, String::from_utf8_lossy(&out.stderr).trim(), if out.status.code() == Some(3) { " (set LFGP_TORCH_PYTHON; see --help)" } else { "" });
+        bail!(
+            "the PyTorch reference failed ({}) with {python}: {}{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim(),
+            if out.status.code() == Some(3) { " (set LFGP_TORCH_PYTHON; see --help)" } else { "" }
+        );
     }
     let last = stdout.lines().last().unwrap_or_default();
     let value = last

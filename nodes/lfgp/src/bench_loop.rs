@@ -71,7 +71,10 @@ pub fn run(args: LoopArgs, _ros_args: RosArgs) -> Result<ExitCode> {
         DiscoveryRange::Localhost => "localhost",
         DiscoveryRange::Subnet => "subnet",
     };
-    let sim = std::thread::Builder::new().name("sim".into()).spawn(move || lfgp_sim_node::run_with(dds, sim_args)).context("cannot start the simulator thread")?;
+    let sim = std::thread::Builder::new()
+        .name("sim".into())
+        .spawn(move || lfgp_sim_node::run_with(dds, sim_args))
+        .context("cannot start the simulator thread")?;
     let policy_args = node_args(&ns, &[format!("mode:={}", args.mode), format!("hidden:={}", args.hidden), "scheduler:=wrs_hc".into()])?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let stats = runtime.block_on(async move {

@@ -5,7 +5,7 @@
 
 use anyhow::Result;
 use lfgp_sim::batch::BatchEnv;
-use lfgp_sim::{EnvConfig, ResetVariant, EPISODE_STEPS};
+use lfgp_sim::{EPISODE_STEPS, EnvConfig, ResetVariant};
 use std::process::ExitCode;
 use std::time::Instant;
 

@@ -3,14 +3,14 @@
 //! the `observation` topic and answers each with a `command`. It reads `task_status`, reports
 //! which tasks succeeded, and draws the episode it saw as a PNG.
 
-use anyhow::{bail, Context as _, Result};
+use anyhow::{Context as _, Result, bail};
 use futures::StreamExt as _;
 use lfgp_msgs::msg::{Command, Observation, TaskStatus};
 use lfgp_msgs::std_msgs::msg::Header;
-use lfgp_runtime::{qos, DdsConfig, NodeSpec, RosArgs, RosNode};
-use lfgp_sim::layout;
-use lfgp_sim::motion::{pick_and_place, WaypointFollower};
 use lfgp_report::render_png;
+use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
+use lfgp_sim::layout;
+use lfgp_sim::motion::{WaypointFollower, pick_and_place};
 use lfgp_sim::trace::EpisodeTrace;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -53,7 +53,18 @@ async fn demo(args: DemoArgs, ros_args: RosArgs) -> Result<ExitCode> {
 
     let exe = std::env::current_exe().context("cannot find the lfgp executable to start the simulator")?;
     let sim = std::process::Command::new(exe)
-        .args(["sim", "--ros-args", "-r", &format!("__ns:={ns}"), "-p", &format!("seed:={}", args.seed), "-p", "max_episodes:=1", "--log-level", "warn"])
+        .args([
+            "sim",
+            "--ros-args",
+            "-r",
+            &format!("__ns:={ns}"),
+            "-p",
+            &format!("seed:={}", args.seed),
+            "-p",
+            "max_episodes:=1",
+            "--log-level",
+            "warn",
+        ])
         .spawn()
         .context("cannot start the simulator node")?;
     let mut sim = SimProcess(sim);
@@ -128,6 +139,11 @@ async fn demo(args: DemoArgs, ros_args: RosArgs) -> Result<ExitCode> {
     render_png(&trace, &args.out)?;
     let succeeded: Vec<&str> = tasks.iter().zip(&fired).filter(|(_, f)| **f).map(|(t, _)| t.as_str()).collect();
     eprintln!("episode done: {} steps over DDS; picture in {}", trace.ee.len() - 1, args.out.display());
-    println!("demo steps={} stack_success={} succeeded={}", trace.ee.len() - 1, fired.get(2).copied().unwrap_or(false), succeeded.join(","));
+    println!(
+        "demo steps={} stack_success={} succeeded={}",
+        trace.ee.len() - 1,
+        fired.get(2).copied().unwrap_or(false),
+        succeeded.join(",")
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -6,11 +6,11 @@
 
 use anyhow::{Context as _, Result};
 use futures::StreamExt as _;
+use lfgp_msgs::RosMessage;
 use lfgp_msgs::msg::{Command, Observation, TaskStatus};
 use lfgp_msgs::srv::{ResetEnv, ResetEnvRequest};
 use lfgp_msgs::std_msgs::msg::{Header, String as StringMsg};
-use lfgp_msgs::RosMessage;
-use lfgp_runtime::{qos, DdsConfig, NodeSpec, RosArgs, RosNode};
+use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -82,9 +82,17 @@ async fn check(args: DriverCheckArgs, ros_args: RosArgs) -> Result<ExitCode> {
         report.check(false, "observation", format!("{reason} (waited {} s on {})", args.timeout_s, node.resolve("observation")?));
         return finish(&report);
     };
-    report.check(true, "observation", format!("received {} from env '{}' (reliable, volatile reader)", Observation::TYPE_NAME, first.id.env));
+    report.check(
+        true,
+        "observation",
+        format!("received {} from env '{}' (reliable, volatile reader)", Observation::TYPE_NAME, first.id.env),
+    );
     let problems = lfgp_sim::layout::check_invariants(&first.state);
-    report.check(problems.is_empty(), "observation layout", if problems.is_empty() { "59-D invariants hold".to_string() } else { problems.join("; ") });
+    report.check(
+        problems.is_empty(),
+        "observation layout",
+        if problems.is_empty() { "59-D invariants hold".to_string() } else { problems.join("; ") },
+    );
     report.check(!first.header.frame_id.is_empty(), "observation frame", format!("frame_id '{}'", first.header.frame_id));
 
     // 2. Which loop: without commands, a lockstep driver repeats the pending id; a real-time one advances.
@@ -93,7 +101,11 @@ async fn check(args: DriverCheckArgs, ros_args: RosArgs) -> Result<ExitCode> {
     let mut last_id = first.id.clone();
     while window.elapsed() < Duration::from_millis(1500) {
         if let Some(obs) = next_observation(&mut obs_stream, Duration::from_millis(1500)).await {
-            if obs.id == last_id { repeats += 1 } else { advanced += 1 }
+            if obs.id == last_id {
+                repeats += 1
+            } else {
+                advanced += 1
+            }
             last_id = obs.id;
         }
     }
@@ -146,9 +158,21 @@ async fn check(args: DriverCheckArgs, ros_args: RosArgs) -> Result<ExitCode> {
     report.check(answered == args.steps, "commands", format!("{answered} of {} commands answered with a new observation", args.steps));
     if !latencies.is_empty() {
         latencies.sort();
-        report.check(true, "step latency", format!("median {:.2} ms command → next observation", latencies[latencies.len() / 2].as_secs_f64() * 1e3));
+        report.check(
+            true,
+            "step latency",
+            format!("median {:.2} ms command → next observation", latencies[latencies.len() / 2].as_secs_f64() * 1e3),
+        );
     }
-    report.check(layout_problems.is_empty(), "loop invariants", if layout_problems.is_empty() { "ids advance by one; every observation valid".to_string() } else { layout_problems[..layout_problems.len().min(5)].join("; ") });
+    report.check(
+        layout_problems.is_empty(),
+        "loop invariants",
+        if layout_problems.is_empty() {
+            "ids advance by one; every observation valid".to_string()
+        } else {
+            layout_problems[..layout_problems.len().min(5)].join("; ")
+        },
+    );
 
     // 4. Optional privileged and description topics.
     let status = tokio::time::timeout(Duration::from_secs(1), Box::pin(statuses.async_stream()).next()).await;
@@ -161,12 +185,18 @@ async fn check(args: DriverCheckArgs, ros_args: RosArgs) -> Result<ExitCode> {
         _ => eprintln!("[info] task_status: not published (optional: only simulators know task success)"),
     }
     match tokio::time::timeout(Duration::from_secs(2), Box::pin(description.async_stream()).next()).await {
-        Ok(Some(Ok((urdf, _)))) => report.check(urdf.data.contains("<robot"), "robot_description", format!("latched URDF, {} bytes", urdf.data.len())),
+        Ok(Some(Ok((urdf, _)))) => {
+            report.check(urdf.data.contains("<robot"), "robot_description", format!("latched URDF, {} bytes", urdf.data.len()))
+        }
         _ => report.check(false, "robot_description", "no latched (transient-local) URDF received"),
     }
     let topics = context.discovered_topics();
-    let type_of = |name: &str| topics.iter().find(|t| t.name == format!("rt{ns}/{name}") || t.name == format!("{ns}/{name}")).map(|t| t.type_name.clone());
-    for (topic, expected) in [("observation", Observation::dds_type_name()), ("joint_states", lfgp_msgs::sensor_msgs::msg::JointState::dds_type_name())] {
+    let type_of = |name: &str| {
+        topics.iter().find(|t| t.name == format!("rt{ns}/{name}") || t.name == format!("{ns}/{name}")).map(|t| t.type_name.clone())
+    };
+    for (topic, expected) in
+        [("observation", Observation::dds_type_name()), ("joint_states", lfgp_msgs::sensor_msgs::msg::JointState::dds_type_name())]
+    {
         match type_of(topic) {
             Some(t) => report.check(t == expected, "topic type", format!("{topic}: {t}")),
             None => eprintln!("[info] {topic}: not seen in discovery"),
@@ -175,19 +205,37 @@ async fn check(args: DriverCheckArgs, ros_args: RosArgs) -> Result<ExitCode> {
 
     // 5. The reset service.
     if !args.no_reset {
-        let call = tokio::time::timeout(Duration::from_secs(5), reset.async_call_service(ResetEnvRequest { seed: 7, variant: String::new() })).await;
+        let call =
+            tokio::time::timeout(Duration::from_secs(5), reset.async_call_service(ResetEnvRequest { seed: 7, variant: String::new() }))
+                .await;
         match call {
             Ok(Ok(resp)) => {
-                report.check(resp.ok && resp.observation.id.step == 0, "reset", format!("ok={}, '{}', first step {}", resp.ok, resp.message, resp.observation.id.step));
+                report.check(
+                    resp.ok && resp.observation.id.step == 0,
+                    "reset",
+                    format!("ok={}, '{}', first step {}", resp.ok, resp.message, resp.observation.id.step),
+                );
                 let problems = lfgp_sim::layout::check_invariants(&resp.observation.state);
-                report.check(problems.is_empty(), "reset observation", if problems.is_empty() { "valid".to_string() } else { problems.join("; ") });
+                report.check(
+                    problems.is_empty(),
+                    "reset observation",
+                    if problems.is_empty() { "valid".to_string() } else { problems.join("; ") },
+                );
             }
             Ok(Err(e)) => report.check(false, "reset", format!("call failed: {e:?}")),
             Err(_) => report.check(false, "reset", format!("no answer within 5 s on {}", node.resolve("reset")?)),
         }
-        let bad = tokio::time::timeout(Duration::from_secs(5), reset.async_call_service(ResetEnvRequest { seed: 7, variant: "no_such_variant".into() })).await;
+        let bad = tokio::time::timeout(
+            Duration::from_secs(5),
+            reset.async_call_service(ResetEnvRequest { seed: 7, variant: "no_such_variant".into() }),
+        )
+        .await;
         match bad {
-            Ok(Ok(resp)) => report.check(!resp.ok && !resp.message.is_empty(), "reset rejects a bad variant", format!("ok={}, '{}'", resp.ok, resp.message)),
+            Ok(Ok(resp)) => report.check(
+                !resp.ok && !resp.message.is_empty(),
+                "reset rejects a bad variant",
+                format!("ok={}, '{}'", resp.ok, resp.message),
+            ),
             _ => report.check(false, "reset rejects a bad variant", "no answer"),
         }
     }

@@ -108,7 +108,10 @@ fn load(path: &Path) -> Result<LoadedActor> {
     // directory holding the run checkpoint in `checkpoint/`.
     let candidates = [path.to_path_buf(), path.join("learner"), path.join("checkpoint").join("learner")];
     let Some(learner_dir) = candidates.iter().find(|d| d.join(STATE_FILE).is_file()) else {
-        bail!("{} is not a checkpoint: no {STATE_FILE} in it (or in learner/, checkpoint/learner/), and it is not an actor file", path.display());
+        bail!(
+            "{} is not a checkpoint: no {STATE_FILE} in it (or in learner/, checkpoint/learner/), and it is not an actor file",
+            path.display()
+        );
     };
     let state = read_learner_state(learner_dir)?;
     let tensors = learner_dir.join(TENSORS_FILE);
@@ -160,7 +163,8 @@ fn main_task(option: Option<&str>, recorded: Option<Task>, heads: usize) -> Resu
     if let Some(task) = recorded {
         return Ok(task);
     }
-    let fitting: Vec<&str> = MAIN_TASKS.iter().copied().filter(|t| Task::from_name(t).is_some_and(|t| task_list(t).len() == heads)).collect();
+    let fitting: Vec<&str> =
+        MAIN_TASKS.iter().copied().filter(|t| Task::from_name(t).is_some_and(|t| task_list(t).len() == heads)).collect();
     match fitting[..] {
         [only] => Ok(Task::from_name(only).expect("a task name")),
         _ if heads == 1 => bail!("--main-task is needed: a single-task actor does not say which task it learnt"),
@@ -180,10 +184,22 @@ pub fn run(args: EvalArgs) -> Result<ExitCode> {
     let tasks = args
         .tasks
         .as_ref()
-        .map(|names| names.iter().map(|n| Task::from_name(n.trim()).ok_or_else(|| anyhow!("unknown task {n:?} in --tasks"))).collect::<Result<Vec<_>>>())
+        .map(|names| {
+            names
+                .iter()
+                .map(|n| Task::from_name(n.trim()).ok_or_else(|| anyhow!("unknown task {n:?} in --tasks")))
+                .collect::<Result<Vec<_>>>()
+        })
         .transpose()?;
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from));
-    let cfg = EvalConfig { main_task: main, episodes_per_task: args.episodes, episode_steps: args.episode_steps, seed: args.seed, tasks, threads };
+    let cfg = EvalConfig {
+        main_task: main,
+        episodes_per_task: args.episodes,
+        episode_steps: args.episode_steps,
+        seed: args.seed,
+        tasks,
+        threads,
+    };
     let plan = cfg.plan(loaded.actor.tasks())?;
     let env_steps = args.env_steps.unwrap_or(loaded.env_steps);
     let updates = args.updates.unwrap_or(loaded.updates);

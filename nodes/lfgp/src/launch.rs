@@ -39,11 +39,21 @@ pub struct LaunchArgs {
 /// The `launch` section's parameters.
 pub fn launch_specs() -> Vec<ParamSpec> {
     vec![
-        ParamSpec::string("mode", "in_process", "in_process: one process, synchronous; processes: separate nodes over DDS").choices(&["in_process", "processes"]),
+        ParamSpec::string("mode", "in_process", "in_process: one process, synchronous; processes: separate nodes over DDS")
+            .choices(&["in_process", "processes"]),
         ParamSpec::int("actors", 1, "processes mode: simulator + policy node pairs").range(1.0, 64.0),
-        ParamSpec::string_array("methods", &[], "in_process mode: train these methods one after the other on the same expert data, each into out_dir/<method>, and draw out_dir/comparison.png (empty: the learner's method into out_dir)"),
-        ParamSpec::bool("pin_actors", true, "processes mode: run each actor's simulator and policy node on one CPU (actor k on the k-th CPU of this process's mask, round robin); a lockstep actor hands off between its threads every step, which is much cheaper on one CPU"),
-        ParamSpec::double("timeout_s", 0.0, "processes mode: stop everything after this long (0: when the learner finishes)").range(0.0, 1.0e9),
+        ParamSpec::string_array(
+            "methods",
+            &[],
+            "in_process mode: train these methods one after the other on the same expert data, each into out_dir/<method>, and draw out_dir/comparison.png (empty: the learner's method into out_dir)",
+        ),
+        ParamSpec::bool(
+            "pin_actors",
+            true,
+            "processes mode: run each actor's simulator and policy node on one CPU (actor k on the k-th CPU of this process's mask, round robin); a lockstep actor hands off between its threads every step, which is much cheaper on one CPU",
+        ),
+        ParamSpec::double("timeout_s", 0.0, "processes mode: stop everything after this long (0: when the learner finishes)")
+            .range(0.0, 1.0e9),
     ]
 }
 
@@ -52,11 +62,17 @@ pub fn launch_specs() -> Vec<ParamSpec> {
 fn section(file: &Path, name: &str, specs: Vec<ParamSpec>, extra: &RosArgs) -> Result<Params> {
     use lfgp_runtime::args::ParamSource;
     let mut args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()])?.1;
-    args.params.extend(extra.params.iter().filter(|p| match p {
-        ParamSource::Override { node: None, .. } => name == "learner",
-        ParamSource::Override { node: Some(n), .. } => n == name,
-        _ => true,
-    }).cloned());
+    args.params.extend(
+        extra
+            .params
+            .iter()
+            .filter(|p| match p {
+                ParamSource::Override { node: None, .. } => name == "learner",
+                ParamSource::Override { node: Some(n), .. } => n == name,
+                _ => true,
+            })
+            .cloned(),
+    );
     let identity = NodeIdentity::resolve("/lfgp", name, &args)?;
     Ok(Params::resolve(specs, &args, &identity)?)
 }
@@ -82,8 +98,10 @@ pub fn run(mut args: LaunchArgs, ros_args: RosArgs) -> Result<ExitCode> {
     };
     let args = LaunchArgs { file: Some(file), ..args };
     let file_path = args.file.clone().expect("set above");
-    let launch = section(&file_path, "launch", launch_specs(), &ros_args).with_context(|| format!("the launch section of {}", file_path.display()))?;
-    let learner = section(&file_path, "learner", param_specs(), &ros_args).with_context(|| format!("the learner section of {}", file_path.display()))?;
+    let launch = section(&file_path, "launch", launch_specs(), &ros_args)
+        .with_context(|| format!("the launch section of {}", file_path.display()))?;
+    let learner = section(&file_path, "learner", param_specs(), &ros_args)
+        .with_context(|| format!("the learner section of {}", file_path.display()))?;
     let mut settings = RunSettings::from_params(&learner)?;
     if let Some(out) = &args.out {
         settings.out_dir = out.clone();
@@ -106,7 +124,11 @@ fn in_process(s: &RunSettings) -> Result<ExitCode> {
     let experts = lfgp_learner_node::experts::load_expert_buffers(s, &bags)?;
     let collected = started.elapsed().as_secs_f64();
     let mut recorder = Recorder::new(s)?;
-    let summary: RunSummary = if s.method.online() { experiment::run_online(s, experts, &mut recorder, &stop)? } else { experiment::run_bc(s, experts, &mut recorder)? };
+    let summary: RunSummary = if s.method.online() {
+        experiment::run_online(s, experts, &mut recorder, &stop)?
+    } else {
+        experiment::run_bc(s, experts, &mut recorder)?
+    };
     finish(s, &recorder, &summary, collected, started)
 }
 
@@ -129,11 +151,16 @@ fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: 
         let experts = lfgp_learner_node::experts::load_expert_buffers(&s, &bags)?;
         let method_started = Instant::now();
         let mut recorder = Recorder::new(&s)?;
-        let summary = if s.method.online() { experiment::run_online(&s, experts, &mut recorder, &stop)? } else { experiment::run_bc(&s, experts, &mut recorder)? };
+        let summary = if s.method.online() {
+            experiment::run_online(&s, experts, &mut recorder, &stop)?
+        } else {
+            experiment::run_bc(&s, experts, &mut recorder)?
+        };
         finish(&s, &recorder, &summary, 0.0, method_started)?;
         let rows = lfgp_learner::evaluation::read_csv(&s.out_dir.join(lfgp_learner_node::report::EVAL_CSV)).unwrap_or_default();
         main_rows.extend(rows.into_iter().filter(|r| r.task == s.main));
-        let rate = recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
+        let rate =
+            recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
         lines.push(format!("{}={}", s.method.name(), rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into())));
         if summary.stopped {
             break;
@@ -144,7 +171,12 @@ fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: 
         lfgp_report::plot_learning_curves(&main_rows, Some(base.main), &path)?;
         println!("main-task learning curves of every method: {}", path.display());
     }
-    println!("launch main_task={} {} collect_s={collected:.1} total_s={:.1}", base.main.name(), lines.join(" "), started.elapsed().as_secs_f64());
+    println!(
+        "launch main_task={} {} collect_s={collected:.1} total_s={:.1}",
+        base.main.name(),
+        lines.join(" "),
+        started.elapsed().as_secs_f64()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -224,7 +256,11 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
         })
         .flat_map(|o| ["-p".to_string(), o])
         .collect();
-    let cpus = if launch.bool("pin_actors") { lfgp_runtime::affinity::allowed_cpus().context("cannot read this process's CPU affinity")? } else { Vec::new() };
+    let cpus = if launch.bool("pin_actors") {
+        lfgp_runtime::affinity::allowed_cpus().context("cannot read this process's CPU affinity")?
+    } else {
+        Vec::new()
+    };
     let mut children = Children(Vec::new());
     let spawn = |what: &str, ns: &str, extra: &[String], cpu: Option<usize>| -> Result<Child> {
         let mut cmd = std::process::Command::new(&exe);
@@ -257,7 +293,8 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
         let policy_args: Vec<String> = policy_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
         children.0.push((format!("policy {ns}"), spawn("policy", ns, &policy_args, cpu)?));
     }
-    let learner_params = [format!("actors:=[{}]", namespaces.join(",")), format!("expert_bags:={bag_list}"), format!("out_dir:={}", s.out_dir.display())];
+    let learner_params =
+        [format!("actors:=[{}]", namespaces.join(",")), format!("expert_bags:={bag_list}"), format!("out_dir:={}", s.out_dir.display())];
     let learner_args: Vec<String> = learner_params.iter().flat_map(|p| ["-p".to_string(), p.clone()]).collect();
     let mut learner = spawn("learn", "/lfgp", &learner_args, None)?;
     let timeout = launch.double("timeout_s");
@@ -280,6 +317,11 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
     };
     drop(children);
     let ok = status.is_some_and(|s| s.success());
-    println!("launch mode=processes method={} main_task={} actors={actors} learner_ok={ok} total_s={:.1}", s.method.name(), s.main.name(), started.elapsed().as_secs_f64());
+    println!(
+        "launch mode=processes method={} main_task={} actors={actors} learner_ok={ok} total_s={:.1}",
+        s.method.name(),
+        s.main.name(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(if ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

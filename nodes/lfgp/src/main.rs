@@ -7,25 +7,30 @@ mod bag;
 mod bag_play;
 mod bag_record;
 mod bag_types;
-mod bench_learner;
 mod bench_dds;
+mod bench_learner;
+mod bench_loop;
 mod bench_sim;
 mod demo;
 mod driver_check;
 mod eval;
 mod expert;
-mod toy;
-mod policy;
-mod bench_loop;
 mod launch;
 mod learn;
+mod policy;
+mod toy;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 /// Learning from Guided Play on ROS 2: simulator, policy, learner, expert and tools.
 #[derive(Debug, Parser)]
-#[command(name = "lfgp", version, about, after_help = "ROS arguments go after --ros-args, e.g. `lfgp bench dds --ros-args -r __ns:=/actor_1 --log-level debug`.")]
+#[command(
+    name = "lfgp",
+    version,
+    about,
+    after_help = "ROS arguments go after --ros-args, e.g. `lfgp bench dds --ros-args -r __ns:=/actor_1 --log-level debug`."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -135,6 +140,11 @@ fn render(seed: u64, out: &std::path::Path) -> anyhow::Result<ExitCode> {
     let trace = lfgp_sim::motion::record_stack_demonstration(&mut env, seed);
     lfgp_report::render_png(&trace, out)?;
     let events: Vec<String> = trace.events.iter().map(|(step, what)| format!("{what} at step {step}")).collect();
-    eprintln!("wrote {} ({} steps; {})", out.display(), trace.ee.len().saturating_sub(1), if events.is_empty() { "no task succeeded".into() } else { events.join(", ") });
+    eprintln!(
+        "wrote {} ({} steps; {})",
+        out.display(),
+        trace.ee.len().saturating_sub(1),
+        if events.is_empty() { "no task succeeded".into() } else { events.join(", ") }
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -3,8 +3,7 @@
 use anyhow::Result;
 use clap::Subcommand;
 use lfgp_learner::six_state::{
-    GO_RIGHT_EXPERT, MAIN_EXPERT, Pair, QTable, format_states, go_right_example,
-    off_policy_ail_example, true_return,
+    GO_RIGHT_EXPERT, MAIN_EXPERT, Pair, QTable, format_states, go_right_example, off_policy_ail_example, true_return,
 };
 use std::process::ExitCode;
 
@@ -26,19 +25,11 @@ pub fn run(command: ToyCommand) -> Result<ExitCode> {
 }
 
 fn pairs(pairs: &[Pair]) -> String {
-    pairs
-        .iter()
-        .map(|(s, d)| format!("({s},{d})"))
-        .collect::<Vec<_>>()
-        .join(" ")
+    pairs.iter().map(|(s, d)| format!("({s},{d})")).collect::<Vec<_>>().join(" ")
 }
 
 fn q_line(q: &QTable) -> String {
-    format!(
-        "Q(1,5) = {:.4}  Q(1,2) = {:.4}",
-        q.get((1, 5)),
-        q.get((1, 2))
-    )
+    format!("Q(1,5) = {:.4}  Q(1,2) = {:.4}", q.get((1, 5)), q.get((1, 2)))
 }
 
 /// The whole report, as printed.
@@ -49,30 +40,15 @@ fn six_state_report() -> String {
         out.push('\n');
     };
     line("Six-state MDP (paper: \"Local Maximum with Off-Policy AIL\")".into());
-    line(
-        "  moves: 1→{2,5} 2→{3,6} 3→{4,6} 4→{5,6} 5→{1,5} 6→{1,6}; start 1, horizon 5, no discount"
-            .into(),
-    );
+    line("  moves: 1→{2,5} 2→{3,6} 3→{4,6} 4→{5,6} 5→{1,5} 6→{1,6}; start 1, horizon 5, no discount".into());
     line("  true reward (never seen by the learner): R(5,5) = +1, R(1,5) = -5, 0 otherwise".into());
-    line(format!(
-        "  learner's reward: a perfect discriminator for the expert {}: +1 on its pairs, -1 elsewhere",
-        pairs(&MAIN_EXPERT)
-    ));
+    line(format!("  learner's reward: a perfect discriminator for the expert {}: +1 on its pairs, -1 elsewhere", pairs(&MAIN_EXPERT)));
     line("  after each episode: SARSA sweeps over the whole buffer, in stored order, in place, alpha = 0.1,".into());
-    line(
-        "  until one sweep changes the table by less than 1e-5 in total (at most 5000 sweeps)"
-            .into(),
-    );
+    line("  until one sweep changes the table by less than 1e-5 in total (at most 5000 sweeps)".into());
     line(String::new());
     let episodes = off_policy_ail_example();
     for (k, e) in episodes.iter().enumerate() {
-        line(format!(
-            "after episode {} ({}): {}  [stopped at sweep {}]",
-            k + 1,
-            format_states(&e.states),
-            q_line(&e.q),
-            e.last_sweep
-        ));
+        line(format!("after episode {} ({}): {}  [stopped at sweep {}]", k + 1, format_states(&e.states), q_line(&e.q), e.last_sweep));
     }
     let dac = &episodes.last().expect("three episodes").q;
     line(String::new());
@@ -85,10 +61,7 @@ fn six_state_report() -> String {
         true_return(&dac_episode)
     ));
     line(String::new());
-    line(format!(
-        "LfGP adds the go-right auxiliary task, expert {}, with its own discriminator.",
-        pairs(&GO_RIGHT_EXPERT)
-    ));
+    line(format!("LfGP adds the go-right auxiliary task, expert {}, with its own discriminator.", pairs(&GO_RIGHT_EXPERT)));
     line("  Its intention learns on the shared buffer plus its demonstration (LfGP mixes every task's expert".into());
     line("  data into every intention's batch), with +1 on its pairs and -1 elsewhere, so R(5,5) = -1 for it.".into());
     let g = go_right_example(dac);

@@ -22,14 +22,17 @@ use std::time::Instant;
 /// The policy node's parameters.
 pub fn param_specs() -> Vec<ParamSpec> {
     vec![
-        ParamSpec::string("mode", "train", "train: stochastic actions (uniform random during exploration_steps); eval: tanh(mean)").choices(&["train", "eval"]),
+        ParamSpec::string("mode", "train", "train: stochastic actions (uniform random during exploration_steps); eval: tanh(mean)")
+            .choices(&["train", "eval"]),
         ParamSpec::string("scheduler", "wrs_hc", "intention scheduler").choices(&SchedulerKind::NAMES),
         ParamSpec::string("main_task", "stack", "main task; its task list gives the intentions").choices(&main_task_names()),
-        ParamSpec::int("exploration_steps", 0, "train mode: uniform random actions in [-1, 1]^4 for this many steps of this node").range(0.0, 9.0e15),
+        ParamSpec::int("exploration_steps", 0, "train mode: uniform random actions in [-1, 1]^4 for this many steps of this node")
+            .range(0.0, 9.0e15),
         ParamSpec::int("hidden", 256, "hidden units of the trunk and of every head (random initial weights only)").range(1.0, 65536.0),
         ParamSpec::int("seed", 0, "seed of the initial weights, the action noise and the scheduler").range(0.0, 9.0e15),
         ParamSpec::string("checkpoint_file", "", "actor weights (safetensors) to start from instead of random ones"),
-        ParamSpec::string("source", "policy", "Command.source: policy, or scheduler:<name> for scheduler-labelled data").choices(&["policy", "scheduler"]),
+        ParamSpec::string("source", "policy", "Command.source: policy, or scheduler:<name> for scheduler-labelled data")
+            .choices(&["policy", "scheduler"]),
     ]
 }
 
@@ -201,11 +204,19 @@ impl PolicyNode {
                     match MainTaskReward::from_safetensors(&msg.data, main) {
                         Ok(Some(r)) => self.pending_reward = Some(r),
                         Ok(None) => {}
-                        Err(e) => log::warn!("policy checkpoint version {}: its discriminator is unusable ({e:#}); the learned scheduler keeps the previous one", msg.version),
+                        Err(e) => log::warn!(
+                            "policy checkpoint version {}: its discriminator is unusable ({e:#}); the learned scheduler keeps the previous one",
+                            msg.version
+                        ),
                     }
                 }
-                let at = self.current.as_ref().map(|(_, e)| format!("during episode {e}")).unwrap_or_else(|| "before the first episode".into());
-                log::info!("received policy checkpoint version {} ({} env steps) {at}; it takes over at the next episode start", msg.version, msg.env_steps);
+                let at =
+                    self.current.as_ref().map(|(_, e)| format!("during episode {e}")).unwrap_or_else(|| "before the first episode".into());
+                log::info!(
+                    "received policy checkpoint version {} ({} env steps) {at}; it takes over at the next episode start",
+                    msg.version,
+                    msg.env_steps
+                );
                 self.pending = Some((msg.version, actor));
             }
             Err(e) => {
@@ -375,5 +386,4 @@ mod tests {
         wrs.receive_checkpoint(&msg(&names, &multitask));
         assert_eq!(wrs.pending.take().map(|(_, a)| a.tasks()), Some(6));
     }
-
 }

@@ -175,8 +175,22 @@ mod tests {
     #[test]
     fn splits_application_and_ros_arguments() {
         let (app, ros) = RosArgs::split([
-            "--seed", "3", "--ros-args", "-r", "__ns:=/actor_1", "-p", "rate_hz:=10.0", "--params-file", "x.yaml", "--",
-            "--verbose", "--ros-args", "--log-level", "debug", "-r", "sim:observation:=/other/obs",
+            "--seed",
+            "3",
+            "--ros-args",
+            "-r",
+            "__ns:=/actor_1",
+            "-p",
+            "rate_hz:=10.0",
+            "--params-file",
+            "x.yaml",
+            "--",
+            "--verbose",
+            "--ros-args",
+            "--log-level",
+            "debug",
+            "-r",
+            "sim:observation:=/other/obs",
         ])
         .unwrap();
         assert_eq!(app, ["--seed", "3", "--verbose"]);

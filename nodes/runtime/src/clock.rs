@@ -3,8 +3,8 @@
 //! (`builtin_interfaces/Time`), so this one subscribes with `rosgraph_msgs/Clock` like rclcpp.
 
 use lfgp_msgs::builtin_interfaces::msg::Time;
-use std::sync::atomic::{AtomicI64, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicI64, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// A clock shared by everything in a node.

@@ -8,10 +8,19 @@ use std::process::ExitCode;
 
 /// Runs the node `name` whose only options are ROS arguments: `run` gets them after `--help` and
 /// `--version` have been answered (`about` and the table of `params`).
-pub fn node_main(name: &'static str, about: &'static str, params: Vec<ParamSpec>, run: impl FnOnce(RosArgs) -> anyhow::Result<()>) -> ExitCode {
-    node_main_with(name, |args| {
-        clap::Command::new(name).about(about).version(env!("CARGO_PKG_VERSION")).after_help(help_text(&params)).get_matches_from(args);
-    }, |(), ros_args| run(ros_args))
+pub fn node_main(
+    name: &'static str,
+    about: &'static str,
+    params: Vec<ParamSpec>,
+    run: impl FnOnce(RosArgs) -> anyhow::Result<()>,
+) -> ExitCode {
+    node_main_with(
+        name,
+        |args| {
+            clap::Command::new(name).about(about).version(env!("CARGO_PKG_VERSION")).after_help(help_text(&params)).get_matches_from(args);
+        },
+        |(), ros_args| run(ros_args),
+    )
 }
 
 /// Runs the node `name` with its own command-line options `A` (parsed with clap) besides the ROS

@@ -6,8 +6,7 @@ use crate::error::{Error, Result};
 
 fn valid_token(token: &str) -> bool {
     let mut chars = token.chars();
-    matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_')
-        && token.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+    matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_') && token.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
 /// Checks a fully qualified name (`/a/b`): tokens of letters, digits and `_`, not starting with a

@@ -89,7 +89,8 @@ impl DdsConfig {
         if self.range == DiscoveryRange::Localhost {
             builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
         }
-        let participant = builder.build().map_err(|e| Error::Dds(format!("cannot create participant on domain {}: {e:?}", self.domain_id)))?;
+        let participant =
+            builder.build().map_err(|e| Error::Dds(format!("cannot create participant on domain {}: {e:?}", self.domain_id)))?;
         Context::from_domain_participant(participant).map_err(|e| Error::Dds(format!("cannot create ROS context: {e:?}")))
     }
 }
@@ -148,7 +149,9 @@ impl RosNode {
         }));
 
         let node_name = NodeName::new(&identity.namespace, &identity.name).map_err(|e| Error::Name(format!("{e:?}")))?;
-        let mut node = context.new_node(node_name, options).map_err(|e| Error::Dds(format!("cannot create node {}: {e:?}", identity.fully_qualified_name())))?;
+        let mut node = context
+            .new_node(node_name, options)
+            .map_err(|e| Error::Dds(format!("cannot create node {}: {e:?}", identity.fully_qualified_name())))?;
         crate::logging::attach_rosout(node.logging_handle(), identity.fully_qualified_name().trim_start_matches('/').replace('/', "."));
         let spinner = node.spinner().map_err(|e| Error::Dds(format!("cannot start the node's spinner: {e:?}")))?;
         tokio::spawn(async move {
@@ -225,7 +228,11 @@ impl RosNode {
     }
 
     /// A subscription to `M` on a (resolved) topic with an explicit QoS profile.
-    pub fn subscription<M: RosMessage + ros2_client::Message>(&mut self, name: &str, qos: QosProfile) -> Result<ros2_client::Subscription<M>> {
+    pub fn subscription<M: RosMessage + ros2_client::Message>(
+        &mut self,
+        name: &str,
+        qos: QosProfile,
+    ) -> Result<ros2_client::Subscription<M>> {
         let topic = self.topic::<M>(name, &qos)?;
         self.node.create_subscription(&topic, Some(qos)).map_err(|e| Error::Dds(format!("cannot subscribe to {name}: {e:?}")))
     }
@@ -276,7 +283,7 @@ pub fn init_from_env_args() -> Result<(Vec<String>, RosArgs)> {
 
 /// Resolves when the process receives SIGINT or SIGTERM, so nodes can finish cleanly.
 pub async fn shutdown_signal() {
-    use tokio::signal::unix::{signal, SignalKind};
+    use tokio::signal::unix::{SignalKind, signal};
     match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
         (Ok(mut int), Ok(mut term)) => {
             tokio::select! {

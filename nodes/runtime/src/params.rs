@@ -94,12 +94,18 @@ impl ParamValue {
             (ParamValue::Double(_), Y::Number(_)) => ParamValue::Double(number(yaml).ok_or_else(wrong)?),
             (ParamValue::String(_), Y::String(s)) => ParamValue::String(s.clone()),
             (_, Y::Sequence(items)) => match declared {
-                ParamValue::BoolArray(_) => ParamValue::BoolArray(items.iter().map(|v| v.as_bool().ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?),
-                ParamValue::IntArray(_) => ParamValue::IntArray(items.iter().map(|v| v.as_i64().ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?),
-                ParamValue::DoubleArray(_) => ParamValue::DoubleArray(items.iter().map(|v| number(v).ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?),
-                ParamValue::StringArray(_) => {
-                    ParamValue::StringArray(items.iter().map(|v| v.as_str().map(str::to_string).ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?)
+                ParamValue::BoolArray(_) => {
+                    ParamValue::BoolArray(items.iter().map(|v| v.as_bool().ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?)
                 }
+                ParamValue::IntArray(_) => {
+                    ParamValue::IntArray(items.iter().map(|v| v.as_i64().ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?)
+                }
+                ParamValue::DoubleArray(_) => {
+                    ParamValue::DoubleArray(items.iter().map(|v| number(v).ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?)
+                }
+                ParamValue::StringArray(_) => ParamValue::StringArray(
+                    items.iter().map(|v| v.as_str().map(str::to_string).ok_or_else(wrong)).collect::<std::result::Result<_, _>>()?,
+                ),
                 _ => return Err(wrong()),
             },
             _ => return Err(wrong()),
@@ -315,7 +321,9 @@ impl Params {
                     let spec = find(name).ok_or_else(|| unknown(name, &origin))?;
                     // Values are YAML, as in ROS (`-p rate:=20.0`, `-p tasks:="[a, b]"`).
                     let mut yaml: serde_norway::Value = serde_norway::from_str(value).unwrap_or(serde_norway::Value::String(value.clone()));
-                    if matches!(spec.default, ParamValue::String(_)) && !matches!(yaml, serde_norway::Value::Sequence(_) | serde_norway::Value::Mapping(_)) {
+                    if matches!(spec.default, ParamValue::String(_))
+                        && !matches!(yaml, serde_norway::Value::Sequence(_) | serde_norway::Value::Mapping(_))
+                    {
                         // `-p variant:=` and `-p name:=true` on a string parameter mean the text itself.
                         yaml = serde_norway::Value::String(value.clone());
                     }
@@ -540,7 +548,9 @@ mod tests {
             Y::Number(n) => format!("number {n}"),
             Y::String(s) => format!("{s:?}"),
             Y::Sequence(items) => format!("[{}]", items.iter().map(canonical).collect::<Vec<_>>().join(", ")),
-            Y::Mapping(m) => format!("{{{}}}", m.iter().map(|(k, v)| format!("{}: {}", canonical(k), canonical(v))).collect::<Vec<_>>().join(", ")),
+            Y::Mapping(m) => {
+                format!("{{{}}}", m.iter().map(|(k, v)| format!("{}: {}", canonical(k), canonical(v))).collect::<Vec<_>>().join(", "))
+            }
             Y::Tagged(t) => format!("!{} {}", t.tag, canonical(&t.value)),
         }
     }
@@ -551,7 +561,11 @@ mod tests {
     #[test]
     fn shipped_params_files_keep_their_meaning() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let mut files: Vec<_> = std::fs::read_dir(root.join("params")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "yaml")).collect();
+        let mut files: Vec<_> = std::fs::read_dir(root.join("params"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
+            .collect();
         files.sort();
         let mut text = String::new();
         for file in &files {

@@ -53,7 +53,17 @@ impl Progress {
             bar
         });
         let now = Instant::now();
-        Progress { bar, what: what.to_string(), total, position: 0, message: String::new(), started: now, start_position: 0, last_line: now, period: Duration::from_secs(10) }
+        Progress {
+            bar,
+            what: what.to_string(),
+            total,
+            position: 0,
+            message: String::new(),
+            started: now,
+            start_position: 0,
+            last_line: now,
+            period: Duration::from_secs(10),
+        }
     }
 
     /// Sets the time between log lines when no bar is drawn (default 10 s).

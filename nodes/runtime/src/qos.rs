@@ -4,8 +4,8 @@
 
 use lfgp_msgs::contract::{self, TopicQos};
 use ros2_client::{
-    qos::{Durability, History, Liveliness, Reliability, WhenFull},
     QosProfile,
+    qos::{Durability, History, Liveliness, Reliability, WhenFull},
 };
 use std::time::Duration;
 

@@ -3,7 +3,7 @@
 
 use lfgp_msgs::builtin_interfaces::msg::Time;
 use lfgp_msgs::rosgraph_msgs::msg::Clock;
-use lfgp_runtime::{qos, DdsConfig, DiscoveryRange, NodeSpec, RosArgs, RosNode};
+use lfgp_runtime::{DdsConfig, DiscoveryRange, NodeSpec, RosArgs, RosNode, qos};
 use std::time::{Duration, Instant};
 
 #[tokio::test(flavor = "current_thread")]

@@ -9,11 +9,8 @@
 //! late or lossy peer never deadlocks the loop. Real time: step at `rate_hz`; a missing command
 //! is a zero-motion step with the gripper unchanged, counted and reported.
 
-use lfgp_core::tasks::{Task, main_task_names, task_list};
-use lfgp_sim::robot::{ARM_JOINT_NAMES, FINGER_JOINT_NAMES, PANDA_URDF};
-use lfgp_sim::scene::*;
-use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, StepResult};
 use futures::StreamExt as _;
+use lfgp_core::tasks::{Task, main_task_names, task_list};
 use lfgp_msgs::builtin_interfaces::msg::{Duration as RosDuration, Time};
 use lfgp_msgs::geometry_msgs::msg::{Point, Pose, Quaternion, Transform, TransformStamped, Vector3 as RosVector3, Wrench, WrenchStamped};
 use lfgp_msgs::msg::{Command, Observation, StepId, TaskStatus as TaskStatusMsg};
@@ -22,7 +19,10 @@ use lfgp_msgs::srv::{ResetEnv, ResetEnvResponse};
 use lfgp_msgs::std_msgs::msg::{ColorRGBA, Header, String as StringMsg};
 use lfgp_msgs::tf2_msgs::msg::TFMessage;
 use lfgp_msgs::visualization_msgs::msg::{Marker, MarkerArray};
-use lfgp_runtime::{qos, DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode};
+use lfgp_runtime::{DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode, qos};
+use lfgp_sim::robot::{ARM_JOINT_NAMES, FINGER_JOINT_NAMES, PANDA_URDF};
+use lfgp_sim::scene::*;
+use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, StepResult};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use std::time::{Duration, Instant};
 
@@ -32,14 +32,16 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::int("seed", 0, "seed of the first episode; episode k is reset with seed + k").range(0.0, 9.0e15),
         ParamSpec::string("variant", "", "reset variant of automatic resets").choices(&["", "unstack_stack"]),
         ParamSpec::string("main_task", "stack", "main task whose task list is judged on task_status").choices(&main_task_names()),
-        ParamSpec::string("mode", "lockstep", "lockstep: step when the matching command arrives; realtime: step at rate_hz").choices(&["lockstep", "realtime"]),
+        ParamSpec::string("mode", "lockstep", "lockstep: step when the matching command arrives; realtime: step at rate_hz")
+            .choices(&["lockstep", "realtime"]),
         ParamSpec::double("rate_hz", 20.0, "control rate in realtime mode (Hz)").range(0.1, 1000.0),
         ParamSpec::int("lockstep_repeat_ms", 100, "re-publish the pending observation this often while waiting (ms)").range(1.0, 60000.0),
         ParamSpec::bool("auto_reset", true, "reset by itself after the last step of an episode"),
         ParamSpec::int("max_episodes", 0, "stop after this many episodes (0: run until shut down)").range(0.0, 1.0e12),
         ParamSpec::string("env_name", "", "StepId.env of this instance (default: the node's namespace)"),
         ParamSpec::string("frame_id", "panda_link0", "robot base frame of observations and visualisation"),
-        ParamSpec::double("visual_rate_hz", 20.0, "upper bound on the rate of tf, joint_states, wrench and markers (Hz)").range(0.1, 1000.0),
+        ParamSpec::double("visual_rate_hz", 20.0, "upper bound on the rate of tf, joint_states, wrench and markers (Hz)")
+            .range(0.1, 1000.0),
         ParamSpec::bool("publish_clock", false, "publish /clock with the simulation time and stamp everything with it"),
     ]
 }
@@ -237,7 +239,11 @@ impl SimNode {
         position.extend(fingers);
         let mut velocity = world.arm_velocities().to_vec();
         velocity.extend(world.finger_velocities());
-        let _ = self.publishers.joint_states.async_publish(JointState { header: header.clone(), name: names, position, velocity, effort: Vec::new() }).await;
+        let _ = self
+            .publishers
+            .joint_states
+            .async_publish(JointState { header: header.clone(), name: names, position, velocity, effort: Vec::new() })
+            .await;
 
         let model = self.env.model();
         let links = model.link_poses(&q);
@@ -257,7 +263,10 @@ impl SimNode {
         let _ = self.publishers.tf.async_publish(TFMessage { transforms }).await;
 
         let (force, torque) = world.wrist_wrench();
-        let wrench = WrenchStamped { header: Header { stamp: stamp.clone(), frame_id: "panda_link8".into() }, wrench: Wrench { force: vec3(&force), torque: vec3(&torque) } };
+        let wrench = WrenchStamped {
+            header: Header { stamp: stamp.clone(), frame_id: "panda_link8".into() },
+            wrench: Wrench { force: vec3(&force), torque: vec3(&torque) },
+        };
         let _ = self.publishers.wrench.async_publish(wrench).await;
         let _ = self.publishers.markers.async_publish(MarkerArray { markers: self.markers(&header) }).await;
     }
@@ -277,11 +286,23 @@ impl SimNode {
         };
         let [cx, cy] = TRAY_CENTRE;
         let flat = UnitQuaternion::identity();
-        let mut markers = vec![
-            cube(0, "tray", [cx, cy, (TRAY_BOTTOM_Z + TRAY_FLOOR_Z) / 2.0], [2.0 * TRAY_FLOOR_HALF, 2.0 * TRAY_FLOOR_HALF, TRAY_FLOOR_Z - TRAY_BOTTOM_Z], flat, [0.6, 0.6, 0.6, 1.0]),
-        ];
+        let mut markers = vec![cube(
+            0,
+            "tray",
+            [cx, cy, (TRAY_BOTTOM_Z + TRAY_FLOOR_Z) / 2.0],
+            [2.0 * TRAY_FLOOR_HALF, 2.0 * TRAY_FLOOR_HALF, TRAY_FLOOR_Z - TRAY_BOTTOM_Z],
+            flat,
+            [0.6, 0.6, 0.6, 1.0],
+        )];
         for (i, [x, y]) in SLOT_CENTRES.iter().enumerate() {
-            markers.push(cube(i as i32, "slots", [*x, *y, TRAY_FLOOR_Z - SLOT_DEPTH / 2.0 + 0.0005], [SLOT_SIDE, SLOT_SIDE, SLOT_DEPTH], flat, [0.15, 0.15, 0.15, 1.0]));
+            markers.push(cube(
+                i as i32,
+                "slots",
+                [*x, *y, TRAY_FLOOR_Z - SLOT_DEPTH / 2.0 + 0.0005],
+                [SLOT_SIDE, SLOT_SIDE, SLOT_DEPTH],
+                flat,
+                [0.15, 0.15, 0.15, 1.0],
+            ));
         }
         for (i, (z, rgba)) in ZONE_CENTRES.iter().zip([[0.0, 0.0, 1.0, 0.25], [0.0, 1.0, 0.0, 0.25]]).enumerate() {
             markers.push(cube(i as i32, "zones", [z[0], z[1], z[2] + 0.0025], [ZONE_SIDE, ZONE_SIDE, 0.005], flat, rgba));

@@ -3,17 +3,17 @@
 //! against a live environment over DDS), and how the bag is written (compression, splits).
 //! [`run`] does the whole collection and prints its summary.
 
-use lfgp_expert::collect::{collect_with, Collection, CollectionSummary};
-use lfgp_expert::guide::{Demonstrator, Protocol};
-use crate::ros_env::{collect_live, LiveOptions};
-use lfgp_expert::scripted::ScriptedDemonstrator;
-use anyhow::{bail, Result};
+use crate::ros_env::{LiveOptions, collect_live};
+use anyhow::{Result, bail};
 use lfgp_bags::{Compression, WriterOptions};
+use lfgp_expert::collect::{Collection, CollectionSummary, collect_with};
+use lfgp_expert::guide::{Demonstrator, Protocol};
+use lfgp_expert::scripted::ScriptedDemonstrator;
 use lfgp_runtime::RosArgs;
 use lfgp_runtime::progress::Reporter;
 use lfgp_sim::Task;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// Options of an expert data collection.
@@ -177,7 +177,8 @@ pub fn run(args: &ExpertArgs, ros_args: RosArgs) -> Result<CollectionSummary> {
     let live = args.live_options()?;
     let mut demonstrator = args.demonstrator()?;
     let stop = stop_on_signals()?;
-    let collection = Collection { main, protocol: args.protocol(), out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
+    let collection =
+        Collection { main, protocol: args.protocol(), out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
     let summary = if args.teleop && args.live {
         crate::teleop::teleop_live(&collection, options, ros_args, live, &prompted)?
     } else if args.teleop {
@@ -191,7 +192,18 @@ pub fn run(args: &ExpertArgs, ros_args: RosArgs) -> Result<CollectionSummary> {
     for (task, (regular, extra)) in summary.tasks.iter().zip(&p.pairs) {
         eprintln!("  {:<14} {regular} regular + {extra} final pairs", task.name());
     }
-    eprintln!("{} episodes ({} kept), {} steps, {} messages in {:.1} s → {}", p.episodes, p.kept, p.steps, summary.messages, summary.seconds, args.out.display());
-    println!("expert episodes={} kept={} steps={} messages={} seconds={:.1}", p.episodes, p.kept, p.steps, summary.messages, summary.seconds);
+    eprintln!(
+        "{} episodes ({} kept), {} steps, {} messages in {:.1} s → {}",
+        p.episodes,
+        p.kept,
+        p.steps,
+        summary.messages,
+        summary.seconds,
+        args.out.display()
+    );
+    println!(
+        "expert episodes={} kept={} steps={} messages={} seconds={:.1}",
+        p.episodes, p.kept, p.steps, summary.messages, summary.seconds
+    );
     Ok(summary)
 }

@@ -9,7 +9,12 @@
 
 /// Guided-play collection against a live environment (sim_node or a robot driver) over DDS.
 #[derive(Debug, clap::Parser)]
-#[command(name = "teleop_expert", version, about, after_help = "ROS arguments go after --ros-args, e.g. `teleop_expert --out data --ros-args -r __ns:=/actor_1`.")]
+#[command(
+    name = "teleop_expert",
+    version,
+    about,
+    after_help = "ROS arguments go after --ros-args, e.g. `teleop_expert --out data --ros-args -r __ns:=/actor_1`."
+)]
 struct Cli {
     #[command(flatten)]
     expert: lfgp_teleop_expert::cli::ExpertArgs,

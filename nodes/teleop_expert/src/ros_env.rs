@@ -14,17 +14,17 @@
 //! intention is recorded where it was announced: at the reset (the reference protocol) or at
 //! the switch (free play).
 
-use lfgp_expert::collect::{Collection, CollectionSummary, report_progress, start_progress};
-use lfgp_core::Progress as _;
-use lfgp_runtime::progress::Reporter;
-use lfgp_expert::guide::{Demonstrator, Environment, Guide, IntentionEvent, Outcome, Sink, Transition};
-use anyhow::{anyhow, bail, Context as _};
+use anyhow::{Context as _, anyhow, bail};
 use lfgp_bags::{BagWriter, Qos, WriterOptions};
+use lfgp_core::Progress as _;
+use lfgp_expert::collect::{Collection, CollectionSummary, report_progress, start_progress};
+use lfgp_expert::guide::{Demonstrator, Environment, Guide, IntentionEvent, Outcome, Sink, Transition};
 use lfgp_msgs::msg::{Command, Intention, Observation, StepId, TaskStatus};
 use lfgp_msgs::srv::{ResetEnv, ResetEnvRequest, ResetEnvResponse};
 use lfgp_msgs::std_msgs::msg::Header;
-use lfgp_runtime::{qos, DdsConfig, NodeSpec, RosArgs, RosNode};
-use lfgp_sim::{ResetVariant, Task, OBS_DIM};
+use lfgp_runtime::progress::Reporter;
+use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
+use lfgp_sim::{OBS_DIM, ResetVariant, Task};
 use std::cell::RefCell;
 use std::rc::Rc;
 use std::sync::atomic::Ordering;
@@ -227,7 +227,11 @@ impl LiveEnvironment {
         let (reset, node) = (&self.reset, &self.node.node);
         let found = self.runtime.block_on(async { tokio::time::timeout(limit, reset.wait_for_service(node)).await });
         if found.is_err() {
-            bail!("the environment publishes task_status but serves no reset service on {} within {:.0} s", self.topics.reset, limit.as_secs_f64());
+            bail!(
+                "the environment publishes task_status but serves no reset service on {} within {:.0} s",
+                self.topics.reset,
+                limit.as_secs_f64()
+            );
         }
         log::info!("connected to environment '{}' ({} tasks judged) on {}", self.env_name, self.env_tasks.len(), self.topics.observation);
         Ok(())
@@ -347,10 +351,13 @@ impl Environment for LiveEnvironment {
 
     fn step_labelled(&mut self, action: [f32; 4], task: Task, source: &str) -> anyhow::Result<Outcome> {
         let pending = self.pending.take().ok_or_else(|| anyhow!("step before reset"))?;
-        let command = Command { header: self.header(), id: pending.id.clone(), action, task: task.name().into(), source: source.to_string() };
+        let command =
+            Command { header: self.header(), id: pending.id.clone(), action, task: task.name().into(), source: source.to_string() };
         let sent = now_ns();
         let commands = &self.commands;
-        self.runtime.block_on(commands.async_publish(command.clone())).map_err(|e| anyhow!("cannot publish a command on {}: {e:?}", self.topics.command))?;
+        self.runtime
+            .block_on(commands.async_publish(command.clone()))
+            .map_err(|e| anyhow!("cannot publish a command on {}: {e:?}", self.topics.command))?;
         self.record(pending.id.step, sent, sent, WireMessage::Command(command.clone()));
         let next_id = StepId { step: pending.id.step + 1, ..pending.id.clone() };
         let (obs, status) = self.await_step(&next_id, Some(&command))?;
@@ -391,7 +398,9 @@ impl Environment for LiveEnvironment {
         };
         let sent = now_ns();
         let intentions = &self.intentions;
-        self.runtime.block_on(intentions.async_publish(msg.clone())).map_err(|e| anyhow!("cannot publish an intention on {}: {e:?}", self.topics.intention))?;
+        self.runtime
+            .block_on(intentions.async_publish(msg.clone()))
+            .map_err(|e| anyhow!("cannot publish an intention on {}: {e:?}", self.topics.intention))?;
         self.record(msg.id.step, sent, sent, WireMessage::Intention(msg));
         Ok(())
     }
@@ -425,7 +434,13 @@ impl WireSink {
 }
 
 impl Sink for WireSink {
-    fn episode(&mut self, _seed: u64, _variant: ResetVariant, _intentions: &[IntentionEvent], transitions: &[Transition]) -> anyhow::Result<()> {
+    fn episode(
+        &mut self,
+        _seed: u64,
+        _variant: ResetVariant,
+        _intentions: &[IntentionEvent],
+        transitions: &[Transition],
+    ) -> anyhow::Result<()> {
         let (Some(first), Some(last)) = (transitions.first(), transitions.last()) else { return Ok(()) };
         let (from, to) = (first.step, last.step);
         let log = self.log.borrow();
@@ -455,7 +470,13 @@ impl Sink for WireSink {
 
 /// Connects to the live environment for a collection of `tasks` and creates its bag (which
 /// must not exist yet), with the collection's `custom_data` entries added to `options`.
-pub(crate) fn start_live_collection(c: &Collection, options: WriterOptions, ros_args: RosArgs, live: LiveOptions, tasks: &[Task]) -> anyhow::Result<(LiveEnvironment, WireSink)> {
+pub(crate) fn start_live_collection(
+    c: &Collection,
+    options: WriterOptions,
+    ros_args: RosArgs,
+    live: LiveOptions,
+    tasks: &[Task],
+) -> anyhow::Result<(LiveEnvironment, WireSink)> {
     if c.out.exists() {
         bail!("{} exists: a collection never overwrites a bag", c.out.display());
     }
@@ -475,7 +496,13 @@ pub(crate) fn start_live_collection(c: &Collection, options: WriterOptions, ros_
 /// Runs a collection against a live environment and records what crossed the wire.
 /// `options` are the bag writer's (compression, splits); the collection's `custom_data` entries
 /// are added to them.
-pub fn collect_live(c: &Collection, options: WriterOptions, ros_args: RosArgs, live: LiveOptions, demonstrator: &mut dyn Demonstrator) -> anyhow::Result<CollectionSummary> {
+pub fn collect_live(
+    c: &Collection,
+    options: WriterOptions,
+    ros_args: RosArgs,
+    live: LiveOptions,
+    demonstrator: &mut dyn Demonstrator,
+) -> anyhow::Result<CollectionSummary> {
     let guide_tasks = lfgp_sim::tasks::task_list(c.main);
     let (mut env, mut sink) = start_live_collection(c, options, ros_args, live, &guide_tasks)?;
     let mut guide = Guide::new(c.main, guide_tasks.clone(), c.protocol.clone(), c.seed);
@@ -504,7 +531,12 @@ pub fn collect_live(c: &Collection, options: WriterOptions, ros_args: RosArgs, l
     let progress = guide.progress().clone();
     let metadata = sink.finish()?;
     if let Some(e) = failure {
-        return Err(e.context(format!("collection stopped after {} episodes; the bag {} holds the {} kept", progress.episodes, c.out.display(), progress.kept)));
+        return Err(e.context(format!(
+            "collection stopped after {} episodes; the bag {} holds the {} kept",
+            progress.episodes,
+            c.out.display(),
+            progress.kept
+        )));
     }
     Ok(CollectionSummary { progress, tasks: guide_tasks, messages: metadata.message_count, seconds: start.elapsed().as_secs_f64() })
 }

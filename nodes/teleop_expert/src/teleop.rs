@@ -18,16 +18,16 @@
 //! Only what a plain terminal (or tmux) provides is used: raw mode, the alternate screen, cursor
 //! moves and key presses. Terminals report no key releases there, hence the press queue.
 
-use lfgp_expert::collect::{BagSink, Collection, CollectionSummary};
-use lfgp_expert::guide::{
-    open_prephase_steps, reference_episode_steps, Demonstrator, Environment, Guide, IntentionEvent, Outcome, Progress, Protocol, Sink,
-    CLOSE_PREPHASE_STEPS,
-};
-use anyhow::{bail, Context as _};
+use anyhow::{Context as _, bail};
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use crossterm::{cursor, execute, queue, style, terminal};
 use lfgp_bags::WriterOptions;
-use lfgp_sim::{layout, PlayEnv, ResetVariant, Task, OBS_DIM};
+use lfgp_expert::collect::{BagSink, Collection, CollectionSummary};
+use lfgp_expert::guide::{
+    CLOSE_PREPHASE_STEPS, Demonstrator, Environment, Guide, IntentionEvent, Outcome, Progress, Protocol, Sink, open_prephase_steps,
+    reference_episode_steps,
+};
+use lfgp_sim::{OBS_DIM, PlayEnv, ResetVariant, Task, layout};
 use std::cell::RefCell;
 use std::io::{IsTerminal as _, Write as _};
 use std::rc::Rc;
@@ -114,7 +114,8 @@ impl KeyQueue {
             KeyAction::Move(axis, direction) => {
                 let pending = &mut self.pending[axis.min(2)];
                 // Reversing cancels what was queued the other way: the tool turns at once.
-                *pending = if *pending * direction < 0 { direction } else { (*pending + direction).clamp(-MAX_QUEUED_STEPS, MAX_QUEUED_STEPS) };
+                *pending =
+                    if *pending * direction < 0 { direction } else { (*pending + direction).clamp(-MAX_QUEUED_STEPS, MAX_QUEUED_STEPS) };
             }
             KeyAction::ToggleGripper => self.gripper_closed = !self.gripper_closed,
             KeyAction::OpenGripper => self.gripper_closed = false,
@@ -247,10 +248,7 @@ impl Board {
         let position = |p: [f32; 3]| format!("x {:+.3} y {:+.3} z {:+.3}", p[0], p[1], p[2]);
         let speed = v3(layout::EE_VEL.start).iter().map(|v| v * v).sum::<f32>().sqrt();
         let prompt = self.prompt.map_or("-".to_string(), |t| t.name().to_uppercase());
-        let mut left = vec![
-            format!("lfgp teleop  main {}  {}", self.main.name(), self.protocol),
-            format!("PROMPT: {prompt}"),
-        ];
+        let mut left = vec![format!("lfgp teleop  main {}  {}", self.main.name(), self.protocol), format!("PROMPT: {prompt}")];
         match (self.warmup, self.drawn) {
             (Some(w), Some(drawn)) if self.step < w.until => {
                 left.push(format!(" warm-up until step {}, then {}", w.until, drawn.name()));
@@ -262,13 +260,25 @@ impl Board {
             }
         }
         let secs = |steps: u32| steps as f32 * TELEOP_PERIOD.as_secs_f32();
-        left.push(format!("clock: ep {}  step {}/{}  {:.2}/{:.2} s", self.episodes.saturating_sub(1), self.step, self.limit, secs(self.step), secs(self.limit)));
+        left.push(format!(
+            "clock: ep {}  step {}/{}  {:.2}/{:.2} s",
+            self.episodes.saturating_sub(1),
+            self.step,
+            self.limit,
+            secs(self.step),
+            secs(self.limit)
+        ));
         let success = self.drawn.map_or("-".to_string(), |t| format!("{} {}", t.name(), if self.success_of(t) { "YES" } else { "no" }));
         left.push(format!("success: {success}"));
         let done: Vec<&str> = self.env_tasks.iter().zip(&self.success).filter(|(_, s)| **s).map(|(t, _)| t.name()).collect();
         left.push(format!(" also done: {}", if done.is_empty() { "-".to_string() } else { done.join(" ") }));
         let a = self.action;
-        left.push(format!("gripper: {}  fingers {:.2} {:.2}", if a[3] > 0.0 { "CLOSED" } else { "open" }, obs[layout::GRIP.start], obs[layout::GRIP.start + 1]));
+        left.push(format!(
+            "gripper: {}  fingers {:.2} {:.2}",
+            if a[3] > 0.0 { "CLOSED" } else { "open" },
+            obs[layout::GRIP.start],
+            obs[layout::GRIP.start + 1]
+        ));
         left.push(format!("action: x {:+.0} y {:+.0} z {:+.0} grip {:+.0}", a[0], a[1], a[2], a[3]));
         left.push(format!("tool  {}", position(tool)));
         left.push(format!("blue  {} d {:.3}", position(blue), distance(tool, blue)));
@@ -419,7 +429,9 @@ impl Drop for Screen {
 /// Fails unless both stdin (the keys) and stdout (the screen) are terminals.
 pub fn require_terminal() -> anyhow::Result<()> {
     if !std::io::stdin().is_terminal() {
-        bail!("keyboard teleop needs an interactive terminal, but stdin is not a terminal (run it in a terminal or a tmux session, without redirecting stdin)");
+        bail!(
+            "keyboard teleop needs an interactive terminal, but stdin is not a terminal (run it in a terminal or a tmux session, without redirecting stdin)"
+        );
     }
     if !std::io::stdout().is_terminal() {
         bail!("keyboard teleop draws on the terminal, but stdout is not a terminal (do not redirect or pipe stdout)");
@@ -442,7 +454,16 @@ pub struct KeyboardDemonstrator {
 
 impl KeyboardDemonstrator {
     fn new(board: Rc<RefCell<Board>>, screen: Screen, stop: std::sync::Arc<AtomicBool>, ready_pause: Duration) -> KeyboardDemonstrator {
-        KeyboardDemonstrator { board, screen, keys: KeyQueue::new(), quit: false, stop, ready_pause, last_tick: Instant::now(), episode_seen: 0 }
+        KeyboardDemonstrator {
+            board,
+            screen,
+            keys: KeyQueue::new(),
+            quit: false,
+            stop,
+            ready_pause,
+            last_tick: Instant::now(),
+            episode_seen: 0,
+        }
     }
 
     fn draw(&self) {
@@ -645,7 +666,12 @@ fn keyboard_collection<S: Sink>(
     let metadata = finish(sink);
     session?;
     let metadata = metadata?;
-    Ok(CollectionSummary { progress: guide.progress().clone(), tasks: prompted, messages: metadata.message_count, seconds: start.elapsed().as_secs_f64() })
+    Ok(CollectionSummary {
+        progress: guide.progress().clone(),
+        tasks: prompted,
+        messages: metadata.message_count,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
 /// Keyboard teleop with the simulator in process: like [`lfgp_expert::collect::collect_with`] (the
@@ -655,7 +681,8 @@ fn keyboard_collection<S: Sink>(
 pub fn teleop(c: &Collection, options: WriterOptions, requested: &[Task]) -> anyhow::Result<CollectionSummary> {
     require_terminal()?;
     let prompted = prompted_tasks(c.main, requested)?;
-    let env_tasks = if c.main == Task::UnstackStack { lfgp_sim::tasks::unstack_stack_expert_tasks() } else { lfgp_sim::tasks::task_list(c.main) };
+    let env_tasks =
+        if c.main == Task::UnstackStack { lfgp_sim::tasks::unstack_stack_expert_tasks() } else { lfgp_sim::tasks::task_list(c.main) };
     let cfg = lfgp_sim::EnvConfig { tasks: env_tasks.clone(), ..lfgp_sim::EnvConfig::default() };
     let mut env = PlayEnv::new(cfg, c.seed)?;
     let sink = BagSink::create_with(&c.out, c.main, prompted.clone(), env_tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
@@ -666,7 +693,13 @@ pub fn teleop(c: &Collection, options: WriterOptions, requested: &[Task]) -> any
 /// namespace of `ros_args`): like [`crate::ros_env::collect_live`], with the person as the
 /// demonstrator and the guide prompting `requested` tasks (all when empty). The bag records what
 /// crossed the wire and is finished even when the session fails.
-pub fn teleop_live(c: &Collection, options: WriterOptions, ros_args: lfgp_runtime::RosArgs, live: crate::ros_env::LiveOptions, requested: &[Task]) -> anyhow::Result<CollectionSummary> {
+pub fn teleop_live(
+    c: &Collection,
+    options: WriterOptions,
+    ros_args: lfgp_runtime::RosArgs,
+    live: crate::ros_env::LiveOptions,
+    requested: &[Task],
+) -> anyhow::Result<CollectionSummary> {
     require_terminal()?;
     let prompted = prompted_tasks(c.main, requested)?;
     let (mut env, sink) = crate::ros_env::start_live_collection(c, options, ros_args, live, &prompted)?;

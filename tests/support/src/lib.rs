@@ -28,7 +28,12 @@ pub fn domain() -> u16 {
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
     for id in TEST_DOMAINS {
         let path = dir.join(format!("{id}.lock"));
-        let file = File::options().create(true).truncate(false).write(true).open(&path).unwrap_or_else(|e| panic!("cannot open {}: {e}", path.display()));
+        let file = File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .unwrap_or_else(|e| panic!("cannot open {}: {e}", path.display()));
         // SAFETY: flock on a file descriptor this function owns; no memory is passed.
         if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
             HELD.lock().unwrap_or_else(|e| e.into_inner()).push(file);
@@ -45,7 +50,10 @@ fn lock_dir() -> PathBuf {
 /// A fresh directory under the system temporary directory whose name starts with
 /// `lfgp-<what>-`; it is removed with everything in it when the returned value is dropped.
 pub fn scratch(what: &str) -> tempfile::TempDir {
-    tempfile::Builder::new().prefix(&format!("lfgp-{what}-")).tempdir().unwrap_or_else(|e| panic!("cannot create a scratch directory for {what}: {e}"))
+    tempfile::Builder::new()
+        .prefix(&format!("lfgp-{what}-"))
+        .tempdir()
+        .unwrap_or_else(|e| panic!("cannot create a scratch directory for {what}: {e}"))
 }
 
 #[cfg(test)]

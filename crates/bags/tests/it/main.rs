@@ -2,8 +2,8 @@
 //! One test binary for the crate (each module was its own binary before): the build links
 //! the crate and its dependencies once.
 
-mod common;
 mod bench;
+mod common;
 mod damage;
 mod expert;
 mod kill_recover;

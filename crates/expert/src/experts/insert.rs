@@ -29,10 +29,10 @@
 use super::{Finished, SkillPolicy};
 use crate::motion::{GRIP_OPEN, PAD_DEPTH_BELOW_TOOL, PAD_HALF_WIDTH, TOOL_Z_MIN};
 use crate::planning::{free_spot, grasp_offset, grasp_sweep, keeps_other_graspable};
-use crate::scene_view::{distance2, Block, Footprint, SceneView, Vec2};
-use crate::skills::{holds, Carry, Destination, Grasp, Hover, Press, Release, Skill, TurnPush};
-use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE, SLOT_CENTRES, SLOT_DEPTH, SLOT_SIDE};
+use crate::scene_view::{Block, Footprint, SceneView, Vec2, distance2};
+use crate::skills::{Carry, Destination, Grasp, Hover, Press, Release, Skill, TurnPush, holds};
 use lfgp_sim::Task;
+use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE, SLOT_CENTRES, SLOT_DEPTH, SLOT_SIDE};
 
 /// The blue slot's centre on the tray plane (m).
 const SLOT: [f64; 2] = SLOT_CENTRES[0];
@@ -98,7 +98,11 @@ fn clear_run(view: &SceneView, u: Vec2) -> f64 {
     const STEP: f64 = 0.002;
     const LONGEST: f64 = 0.2;
     let outline = view.blue.outline();
-    let obstacles: Vec<Footprint> = SLOT_CENTRES.iter().map(|c| Footprint::rectangle(*c, [SLOT_SIDE / 2.0, SLOT_SIDE / 2.0])).chain(std::iter::once(view.green.outline())).collect();
+    let obstacles: Vec<Footprint> = SLOT_CENTRES
+        .iter()
+        .map(|c| Footprint::rectangle(*c, [SLOT_SIDE / 2.0, SLOT_SIDE / 2.0]))
+        .chain(std::iter::once(view.green.outline()))
+        .collect();
     let mut run = 0.0;
     while run < LONGEST {
         let next = run + STEP;
@@ -238,7 +242,8 @@ impl SkillPolicy for InsertPolicy {
             }
             // Out of a jam, or held crooked above the floor: put it down flat to grasp again.
             self.jammed = false;
-            let spot = free_spot(view, Block::Blue, view.blue.xy(), |xy| keeps_other_graspable(view, Block::Blue, xy)).unwrap_or(view.blue.xy());
+            let spot =
+                free_spot(view, Block::Blue, view.blue.xy(), |xy| keeps_other_graspable(view, Block::Blue, xy)).unwrap_or(view.blue.xy());
             return Skill::Carry(Carry::new(Block::Blue, Destination::Point([spot[0], spot[1], BLOCK_REST_Z + 0.002])));
         }
         if Self::inserted(view) {
@@ -246,7 +251,9 @@ impl SkillPolicy for InsertPolicy {
             return Skill::Hover(Hover { target: [c[0], c[1], RETREAT_Z.max(c[2])], grip: GRIP_OPEN, speed: 1.0 });
         }
         let z = view.blue.position[2];
-        let caught = distance2(view.blue.xy(), SLOT) < CAUGHT_NEAR_SLOT && z < BLOCK_REST_Z - CAUGHT_BELOW_FLOOR_REST && z > INSERTED_Z + CAUGHT_ABOVE_INSERTED;
+        let caught = distance2(view.blue.xy(), SLOT) < CAUGHT_NEAR_SLOT
+            && z < BLOCK_REST_Z - CAUGHT_BELOW_FLOOR_REST
+            && z > INSERTED_Z + CAUGHT_ABOVE_INSERTED;
         if caught && !self.pressed && !view.blue.is_on_floor() {
             self.pressed = true;
             // Press the raised side: the block pivots about the pads' axis through its centre,
@@ -255,7 +262,10 @@ impl SkillPolicy for InsertPolicy {
             let at = [view.blue.position[0] + PRESS_LEVER * high[0], view.blue.position[1] + PRESS_LEVER * high[1]];
             return Skill::Press(Press::new(at, PRESS_BOTTOM_Z, PRESS_SPEED));
         }
-        if !view.blue.is_on_floor() && distance2(view.blue.xy(), SLOT) < JAMMED_NEAR_SLOT && view.blue.position[2] > INSERTED_Z + JAMMED_ABOVE_INSERTED {
+        if !view.blue.is_on_floor()
+            && distance2(view.blue.xy(), SLOT) < JAMMED_NEAR_SLOT
+            && view.blue.position[2] > INSERTED_Z + JAMMED_ABOVE_INSERTED
+        {
             self.jammed = true;
         }
         if !view.blue.is_on_floor() {
@@ -288,7 +298,15 @@ mod tests {
     }
 
     fn view_with(blue: BlockView, green: BlockView) -> SceneView {
-        SceneView { tool: [0.0, 0.5, 0.25], tool_velocity: [0.0; 3], commanded_tool: [0.0, 0.5, 0.25], fingers: [1.0; 2], previous_fingers: [1.0; 2], blue, green }
+        SceneView {
+            tool: [0.0, 0.5, 0.25],
+            tool_velocity: [0.0; 3],
+            commanded_tool: [0.0, 0.5, 0.25],
+            fingers: [1.0; 2],
+            previous_fingers: [1.0; 2],
+            blue,
+            green,
+        }
     }
 
     #[test]

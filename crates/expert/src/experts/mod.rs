@@ -31,7 +31,7 @@ pub use insert::InsertPolicy;
 pub use placing::{BringPolicy, StackPolicy, UnstackPolicy};
 pub use single_block::{LiftPolicy, MoveObjectPolicy, ReachPolicy};
 
-use crate::motion::{clip_to_workspace, hold, Action, GRIP_OPEN, STEP_PER_UNIT};
+use crate::motion::{Action, GRIP_OPEN, STEP_PER_UNIT, clip_to_workspace, hold};
 use crate::scene_view::{Observation, SceneView, Vec3};
 use crate::skills::{Skill, SkillStatus};
 use lfgp_sim::Task;
@@ -271,11 +271,7 @@ pub fn expert_for(task: Task, noise: f32, seed: u64) -> Box<dyn Expert> {
         Task::Reach => Box::new(SkillExpert::new(ReachPolicy)),
         Task::MoveObject => Box::new(SkillExpert::new(MoveObjectPolicy)),
     };
-    if noise > 0.0 {
-        Box::new(NoisyExpert::new(inner, ActionNoise::new(noise, seed)))
-    } else {
-        inner
-    }
+    if noise > 0.0 { Box::new(NoisyExpert::new(inner, ActionNoise::new(noise, seed))) } else { inner }
 }
 
 #[cfg(test)]

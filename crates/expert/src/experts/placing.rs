@@ -4,14 +4,14 @@
 //! Each chooses its next skill from the scene: take away a block that is in the way, grasp the
 //! block to move, carry it, let go, and once the goal holds, wait above it with the hand open.
 
-use super::{pick_up, Finished, SkillPolicy};
+use super::{Finished, SkillPolicy, pick_up};
 use crate::motion::GRIP_OPEN;
-use crate::planning::{direction, free_spot, keeps_other_graspable, placement_clear, PadCheck};
-use crate::scene_view::{distance2, distance3, Block, SceneView, Vec2};
 use crate::motion::PAD_DEPTH_BELOW_TOOL;
-use crate::skills::{holds, Carry, Destination, Hover, Release, Skill, PASS_OVER_CLEARANCE};
-use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE, ZONE_CENTRES};
+use crate::planning::{PadCheck, direction, free_spot, keeps_other_graspable, placement_clear};
+use crate::scene_view::{Block, SceneView, Vec2, distance2, distance3};
+use crate::skills::{Carry, Destination, Hover, PASS_OVER_CLEARANCE, Release, Skill, holds};
 use lfgp_sim::Task;
+use lfgp_sim::scene::{BLOCK_REST_Z, BLOCK_SIZE, ZONE_CENTRES};
 
 /// Height the tool waits at once the task is done (m).
 const RETREAT_Z: f64 = 0.21;
@@ -43,17 +43,17 @@ fn carried(finished: &Option<Finished>) -> bool {
 
 /// Waits above where the tool is, out of the way, hand open.
 fn wait_above(view: &SceneView) -> Skill {
-    Skill::Hover(Hover { target: [view.commanded_tool[0], view.commanded_tool[1], RETREAT_Z.max(view.commanded_tool[2])], grip: GRIP_OPEN, speed: 1.0 })
+    Skill::Hover(Hover {
+        target: [view.commanded_tool[0], view.commanded_tool[1], RETREAT_Z.max(view.commanded_tool[2])],
+        grip: GRIP_OPEN,
+        speed: 1.0,
+    })
 }
 
 /// Releases, or carries `block` (held) to wherever `destination` says. After letting go the
 /// tool backs off to `retreat_z`.
 fn deliver(block: Block, destination: Destination, finished: &Option<Finished>, retreat_z: f64) -> Skill {
-    if carried(finished) {
-        Skill::Release(Release::new(retreat_z))
-    } else {
-        Skill::Carry(Carry::new(block, destination))
-    }
+    if carried(finished) { Skill::Release(Release::new(retreat_z)) } else { Skill::Carry(Carry::new(block, destination)) }
 }
 
 /// Just high enough for the fingertips to clear a block put down on the floor (m): the tool
@@ -92,7 +92,12 @@ impl SkillPolicy for StackPolicy {
 
     fn next_skill(&mut self, view: &SceneView, finished: Option<Finished>) -> Skill {
         if holds(view, Block::Green) {
-            return deliver(Block::Green, floor_spot_near(view, Block::Green, view.green.xy(), |_| true), &finished, clear_of_floor_block());
+            return deliver(
+                Block::Green,
+                floor_spot_near(view, Block::Green, view.green.xy(), |_| true),
+                &finished,
+                clear_of_floor_block(),
+            );
         }
         if rests_on(view, Block::Green, Block::Blue) {
             return pick_up(view, Block::Green, 0.0);
@@ -163,7 +168,10 @@ impl BringPolicy {
         let away = direction(view.green.xy(), zone);
         let limit = lfgp_sim::scene::TRAY_FLOOR_HALF - 0.035;
         let clamp = |v: f64, c: f64| v.clamp(c - limit, c + limit);
-        [clamp(zone[0] + away[0] * STAGING_DISTANCE, lfgp_sim::scene::TRAY_CENTRE[0]), clamp(zone[1] + away[1] * STAGING_DISTANCE, lfgp_sim::scene::TRAY_CENTRE[1])]
+        [
+            clamp(zone[0] + away[0] * STAGING_DISTANCE, lfgp_sim::scene::TRAY_CENTRE[0]),
+            clamp(zone[1] + away[1] * STAGING_DISTANCE, lfgp_sim::scene::TRAY_CENTRE[1]),
+        ]
     }
 }
 

@@ -1,17 +1,18 @@
 //! The experts that handle the blue block on its own: Reach (tool at the block), Lift (block
 //! 6 cm up, held) and Move-Object (block carried at a steady speed for a second).
 
-use super::{pick_up, Finished, SkillPolicy};
+use super::{Finished, SkillPolicy, pick_up};
 use crate::motion::{FINGER_TRAVEL, GRIP_CLOSE, PAD_DEPTH_BELOW_TOOL, PAD_THICKNESS, TOOL_Z_MIN};
 use crate::planning::clearing_push;
 use crate::scene_view::{Block, Footprint, SceneView, Vec2};
-use crate::skills::{holds, Carry, Destination, Grasp, Hover, Skill, Sweep, PASS_OVER_CLEARANCE};
-use lfgp_sim::scene::{BLOCK_REST_Z, EE_LIMITS};
+use crate::skills::{Carry, Destination, Grasp, Hover, PASS_OVER_CLEARANCE, Skill, Sweep, holds};
 use lfgp_sim::Task;
+use lfgp_sim::scene::{BLOCK_REST_Z, EE_LIMITS};
 
 /// Tool placements around the blue block tried for Reach, as (x offset, height above the
 /// centre) in metres, best first; all within 1.1 cm of the centre (success needs < 1.5 cm).
-const REACH_PLACEMENTS: [(f64, f64); 7] = [(0.0, 0.004), (0.006, 0.004), (-0.006, 0.004), (0.0, 0.010), (0.009, 0.0), (-0.009, 0.0), (0.0, 0.0)];
+const REACH_PLACEMENTS: [(f64, f64); 7] =
+    [(0.0, 0.004), (0.006, 0.004), (-0.006, 0.004), (0.0, 0.010), (0.009, 0.0), (-0.009, 0.0), (0.0, 0.0)];
 /// Clearance kept between the open pads and the green block while reaching (m).
 const REACH_PAD_CLEARANCE: f64 = 0.003;
 
@@ -30,7 +31,10 @@ impl ReachPolicy {
             }
             let tool: Vec2 = [blue.position[0] + dx, blue.position[1]];
             [1.0, -1.0].iter().all(|side| {
-                let pad = Footprint::rectangle([tool[0], tool[1] + side * (FINGER_TRAVEL + PAD_THICKNESS / 2.0)], [crate::motion::PAD_HALF_WIDTH, PAD_THICKNESS / 2.0]);
+                let pad = Footprint::rectangle(
+                    [tool[0], tool[1] + side * (FINGER_TRAVEL + PAD_THICKNESS / 2.0)],
+                    [crate::motion::PAD_HALF_WIDTH, PAD_THICKNESS / 2.0],
+                );
                 !pad.overlaps(&outline, REACH_PAD_CLEARANCE)
             })
         })
@@ -45,7 +49,11 @@ impl SkillPolicy for ReachPolicy {
     fn next_skill(&mut self, view: &SceneView, _finished: Option<Finished>) -> Skill {
         match Self::placement(view) {
             Some((dx, dz)) => Skill::Grasp(Grasp::surround(Block::Blue, dz, [dx, 0.0])),
-            None => clearing_push(view, Block::Blue, 0.0).map(Skill::Push).unwrap_or(Skill::Grasp(Grasp::surround(Block::Blue, 0.0, [0.0, 0.0]))),
+            None => clearing_push(view, Block::Blue, 0.0).map(Skill::Push).unwrap_or(Skill::Grasp(Grasp::surround(
+                Block::Blue,
+                0.0,
+                [0.0, 0.0],
+            ))),
         }
     }
 }
@@ -126,7 +134,8 @@ impl SkillPolicy for MoveObjectPolicy {
     fn next_skill(&mut self, view: &SceneView, finished: Option<Finished>) -> Skill {
         if holds(view, Block::Blue) {
             let carry_z = view.green.top() + PASS_OVER_CLEARANCE + crate::scene_view::BLOCK_HALF;
-            let lifted = view.blue.position[2] > carry_z - 0.005 || matches!(finished, Some(Finished { skill: Skill::Carry(_), succeeded: true }));
+            let lifted =
+                view.blue.position[2] > carry_z - 0.005 || matches!(finished, Some(Finished { skill: Skill::Carry(_), succeeded: true }));
             if !lifted {
                 let [x, y, _] = view.blue.position;
                 return Skill::Carry(Carry::new(Block::Blue, Destination::Point([x, y, carry_z])));

@@ -92,7 +92,19 @@ pub struct Carry {
 impl Carry {
     /// Carries `block` (already held) to `destination`.
     pub fn new(block: Block, destination: Destination) -> Carry {
-        Carry { block, destination, xy_tolerance: 0.003, z_tolerance: 0.0015, lowering_speed: FULL_SPEED, fixed_carry_height: None, lower_hold_off: LOWER_HOLD_OFF, insertion_yaw_limit: None, phase: CarryPhase::Lift, steps: 0, stall: StallDetector::default() }
+        Carry {
+            block,
+            destination,
+            xy_tolerance: 0.003,
+            z_tolerance: 0.0015,
+            lowering_speed: FULL_SPEED,
+            fixed_carry_height: None,
+            lower_hold_off: LOWER_HOLD_OFF,
+            insertion_yaw_limit: None,
+            phase: CarryPhase::Lift,
+            steps: 0,
+            stall: StallDetector::default(),
+        }
     }
 
     fn set_phase(&mut self, phase: CarryPhase) {
@@ -106,7 +118,8 @@ impl Carry {
         let other = view.block(held_other(view, held));
         let pad_bottom_below_centre = PAD_DEPTH_BELOW_TOOL - in_hand_z;
         let clear_other = other.top() + PASS_OVER_CLEARANCE + BLOCK_HALF.max(pad_bottom_below_centre);
-        let passes_other = distance_to_segment(other.xy(), held.xy(), [goal[0], goal[1]]) < CARRIED_REACH + other.reach_along([1.0, 0.0]).max(other.reach_along([0.0, 1.0])) + PASS_OVER_CLEARANCE;
+        let passes_other = distance_to_segment(other.xy(), held.xy(), [goal[0], goal[1]])
+            < CARRIED_REACH + other.reach_along([1.0, 0.0]).max(other.reach_along([0.0, 1.0])) + PASS_OVER_CLEARANCE;
         let low = lfgp_sim::scene::TRAY_FLOOR_Z + LOW_CARRY_BOTTOM + BLOCK_HALF.max(pad_bottom_below_centre);
         (if passes_other { clear_other } else { low }).max(goal[2])
     }
@@ -176,4 +189,3 @@ impl Carry {
 fn held_other(view: &SceneView, held: &BlockView) -> Block {
     if std::ptr::eq(held, &view.blue) { Block::Green } else { Block::Blue }
 }
-

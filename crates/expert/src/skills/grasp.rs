@@ -85,11 +85,14 @@ impl Grasp {
             GraspPhase::Close => {
                 let settled = self.steps > CLOSE_MIN_STEPS && view.finger_motion() < FINGER_SETTLED_MOTION;
                 if settled || self.steps > CLOSE_MAX_STEPS {
-                    return if view.finger_opening() > EMPTY_HAND_READING && view.finger_opening() < OPEN_HAND_READING { SkillStatus::Done } else { SkillStatus::Failed };
+                    return if view.finger_opening() > EMPTY_HAND_READING && view.finger_opening() < OPEN_HAND_READING {
+                        SkillStatus::Done
+                    } else {
+                        SkillStatus::Failed
+                    };
                 }
                 SkillStatus::Running(hold(GRIP_CLOSE))
             }
         }
     }
 }
-

@@ -19,7 +19,7 @@ pub use push::Push;
 pub use turn::{Pusher, TurnPush};
 
 use crate::motion::*;
-use crate::scene_view::{distance2, norm3, Block, BlockView, SceneView, Vec2, Vec3, BLOCK_HALF};
+use crate::scene_view::{BLOCK_HALF, Block, BlockView, SceneView, Vec2, Vec3, distance2, norm3};
 use lfgp_sim::scene::BLOCK_REST_Z;
 
 /// What a skill says after a step.

@@ -36,7 +36,16 @@ pub(crate) const CLOSED_TIP_HALF: Vec2 = [PAD_HALF_WIDTH, PAD_THICKNESS];
 impl Push {
     /// Pushes `block` along the unit vector `direction` (on the tray) by `distance` (m).
     pub fn new(block: Block, direction: Vec2, distance: f64) -> Push {
-        Push { block, direction, distance, speed: PUSH_SPEED, start_block_xy: None, phase: PushPhase::Approach, steps: 0, stall: StallDetector::default() }
+        Push {
+            block,
+            direction,
+            distance,
+            speed: PUSH_SPEED,
+            start_block_xy: None,
+            phase: PushPhase::Approach,
+            steps: 0,
+            stall: StallDetector::default(),
+        }
     }
 
     /// The block being pushed.
@@ -92,7 +101,10 @@ impl Push {
                 if self.stall.update(view.tool[2]) >= STALL_STEPS {
                     return SkillStatus::Failed;
                 }
-                SkillStatus::Running(action(servo(view.commanded_tool, [start[0], start[1], PUSH_TOOL_Z], FULL_SPEED, DEAD_BAND / 2.0), GRIP_CLOSE))
+                SkillStatus::Running(action(
+                    servo(view.commanded_tool, [start[0], start[1], PUSH_TOOL_Z], FULL_SPEED, DEAD_BAND / 2.0),
+                    GRIP_CLOSE,
+                ))
             }
             PushPhase::Push => {
                 let origin = self.start_block_xy.unwrap_or(block.xy());
@@ -116,4 +128,3 @@ impl Push {
         }
     }
 }
-

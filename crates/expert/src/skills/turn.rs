@@ -1,7 +1,7 @@
 //! Turning pushes: spin and fence pushes that change a block's yaw, with feedback.
 
-use super::*;
 use super::push::{CLOSED_TIP_HALF, PUSH_TOOL_Z};
+use super::*;
 
 /// Which part of the hand pushes in a [`TurnPush`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -72,14 +72,33 @@ const TURN_SETTLED_STEPS: u32 = 1;
 impl TurnPush {
     /// A turning push of `block` by `pusher` along the unit axis `direction`.
     pub fn new(block: Block, pusher: Pusher, direction: Vec2, lateral: f64, speed: f64, max_travel: f64, stop_yaw: f64) -> TurnPush {
-        TurnPush { block, pusher, direction, lateral, speed, max_travel, stop_yaw, phase: TurnPhase::Approach, steps: 0, travelled: 0.0, settled_steps: 0, back_off_from: None, follow_edge: None, start_yaw_sign: None, stall: StallDetector::default() }
+        TurnPush {
+            block,
+            pusher,
+            direction,
+            lateral,
+            speed,
+            max_travel,
+            stop_yaw,
+            phase: TurnPhase::Approach,
+            steps: 0,
+            travelled: 0.0,
+            settled_steps: 0,
+            back_off_from: None,
+            follow_edge: None,
+            start_yaw_sign: None,
+            stall: StallDetector::default(),
+        }
     }
 
     /// A spin push along x whose fingertips follow the turning block so that their near edge
     /// stays `overlap` (m) inside the block's extreme point on its +y side: the contact stays
     /// near the corner, with a long lever arm, until the yaw reaches `stop_yaw`.
     pub fn spin(block: Block, direction_x: f64, overlap: f64, speed: f64, max_travel: f64, stop_yaw: f64) -> TurnPush {
-        TurnPush { follow_edge: Some(overlap), ..TurnPush::new(block, Pusher::ClosedTip, [direction_x.signum(), 0.0], 0.0, speed, max_travel, stop_yaw) }
+        TurnPush {
+            follow_edge: Some(overlap),
+            ..TurnPush::new(block, Pusher::ClosedTip, [direction_x.signum(), 0.0], 0.0, speed, max_travel, stop_yaw)
+        }
     }
 
     /// The tool's offset from the block's centre line now (m).
@@ -154,7 +173,10 @@ impl TurnPush {
                 if view.tool[2] - PUSH_TOOL_Z > 0.004 && self.stall.update(view.tool[2]) >= STALL_STEPS {
                     return SkillStatus::Failed;
                 }
-                SkillStatus::Running(action(servo(view.commanded_tool, [start[0], start[1], TOOL_Z_MIN - 0.01], FULL_SPEED, DEAD_BAND / 2.0), grip))
+                SkillStatus::Running(action(
+                    servo(view.commanded_tool, [start[0], start[1], TOOL_Z_MIN - 0.01], FULL_SPEED, DEAD_BAND / 2.0),
+                    grip,
+                ))
             }
             TurnPhase::Push => {
                 let yaw = view.block(self.block).yaw();
@@ -174,7 +196,11 @@ impl TurnPush {
                     return self.step(view);
                 }
                 // Slow down close to square so the block stops near zero rather than past it.
-                let speed = if self.follow_edge.is_some() { self.speed * (yaw.abs() / SPIN_SLOWDOWN_YAW).clamp(SPIN_MIN_SPEED_FRACTION, 1.0) } else { self.speed };
+                let speed = if self.follow_edge.is_some() {
+                    self.speed * (yaw.abs() / SPIN_SLOWDOWN_YAW).clamp(SPIN_MIN_SPEED_FRACTION, 1.0)
+                } else {
+                    self.speed
+                };
                 self.travelled += speed * STEP_PER_UNIT;
                 let u = self.direction;
                 let mut command = [u[0] * speed, u[1] * speed, 0.0];
@@ -224,4 +250,3 @@ impl TurnPush {
         })
     }
 }
-

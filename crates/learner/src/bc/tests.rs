@@ -13,17 +13,9 @@ fn expert_buffer(task: usize, n: usize, rng: &mut ChaCha8Rng) -> ExpertBuffer {
         if t % 10 == 0 {
             obs = (0..OBS_DIM).map(|_| rng.random_range(-1.0..1.0)).collect();
         }
-        let next: Vec<f32> = obs
-            .iter()
-            .map(|x| (x + rng.random_range(-0.1f32..0.1)).clamp(-1.0, 1.0))
-            .collect();
+        let next: Vec<f32> = obs.iter().map(|x| (x + rng.random_range(-0.1f32..0.1)).clamp(-1.0, 1.0)).collect();
         let sign = if task % 2 == 0 { 1.0 } else { -1.0 };
-        let action = [
-            (sign * 0.8 * obs[0]).tanh(),
-            (0.5 * obs[1] - 0.3 * obs[2]).tanh(),
-            (sign * obs[3] * 0.6).tanh(),
-            0.2 * sign,
-        ];
+        let action = [(sign * 0.8 * obs[0]).tanh(), (0.5 * obs[1] - 0.3 * obs[2]).tanh(), (sign * obs[3] * 0.6).tanh(), 0.2 * sign];
         buffer.push(&obs, &action, &next).unwrap();
         obs = next;
     }
@@ -36,43 +28,18 @@ fn experts(tasks: usize, n: usize, seed: u64) -> ExpertBuffers {
 }
 
 fn multitask_net(tasks: usize, seed: u64) -> MultitaskActorCritic {
-    let config = ActorCriticConfig {
-        obs_dim: ROW_DIM,
-        action_dim: ACTION_DIM,
-        hidden: 32,
-        tasks,
-    };
-    MultitaskActorCritic::new(
-        config,
-        &mut ChaCha8Rng::seed_from_u64(seed),
-        DType::F32,
-        &Device::Cpu,
-    )
-    .unwrap()
+    let config = ActorCriticConfig { obs_dim: ROW_DIM, action_dim: ACTION_DIM, hidden: 32, tasks };
+    MultitaskActorCritic::new(config, &mut ChaCha8Rng::seed_from_u64(seed), DType::F32, &Device::Cpu).unwrap()
 }
 
 /// A single-task (DAC-shaped) network of `hidden` units, seeded 8.
 fn dac_net(hidden: usize) -> DacNets {
-    let config = DacNetsConfig {
-        obs_dim: ROW_DIM,
-        action_dim: ACTION_DIM,
-        hidden,
-    };
-    DacNets::new(
-        config,
-        &mut ChaCha8Rng::seed_from_u64(8),
-        DType::F32,
-        &Device::Cpu,
-    )
-    .unwrap()
+    let config = DacNetsConfig { obs_dim: ROW_DIM, action_dim: ACTION_DIM, hidden };
+    DacNets::new(config, &mut ChaCha8Rng::seed_from_u64(8), DType::F32, &Device::Cpu).unwrap()
 }
 
 fn fast(config: BcConfig) -> BcConfig {
-    BcConfig {
-        batch_size: 64,
-        lr: 1e-3,
-        ..config
-    }
+    BcConfig { batch_size: 64, lr: 1e-3, ..config }
 }
 
 /// The updates at which a fresh single-task BC run of `total_updates`, evaluated every
@@ -81,39 +48,27 @@ fn evaluation_points(data: &ExpertBuffers, total_updates: u64, eval_every: u64, 
     let mut learner = BcLearner::new(dac_net(32), BcConfig { total_updates, eval_every, ..fast(BcConfig::default()) }).unwrap();
     let mut points = Vec::new();
     learner
-        .train(data, rng, |_, _| {}, |updates, _net| {
-            points.push(updates);
-            Ok(())
-        })
+        .train(
+            data,
+            rng,
+            |_, _| {},
+            |updates, _net| {
+                points.push(updates);
+                Ok(())
+            },
+        )
         .unwrap();
     points
 }
 
 fn values(vars: &[(String, Var)]) -> Vec<Vec<f32>> {
-    vars.iter()
-        .map(|(_, v)| {
-            v.as_tensor()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f32>()
-                .unwrap()
-        })
-        .collect()
+    vars.iter().map(|(_, v)| v.as_tensor().flatten_all().unwrap().to_vec1::<f32>().unwrap()).collect()
 }
 
 #[test]
 fn paper_settings_by_default() {
     let c = BcConfig::default();
-    assert_eq!(
-        (
-            c.batch_size,
-            c.lr,
-            c.weight_decay,
-            c.total_updates,
-            c.eval_every
-        ),
-        (256, 1e-5, 1e-2, 2_000_000, 100_000)
-    );
+    assert_eq!((c.batch_size, c.lr, c.weight_decay, c.total_updates, c.eval_every), (256, 1e-5, 1e-2, 2_000_000, 100_000));
     let e = EarlyStopping::default();
     assert_eq!((e.train_fraction, e.patience), (0.7, 100));
 }
@@ -125,56 +80,28 @@ fn loss_is_the_sum_of_per_task_mean_squared_errors() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut batches = vec![Batch::default(), Batch::default()];
     for (task, batch) in batches.iter_mut().enumerate() {
-        data.task(task)
-            .buffer()
-            .sample_uniform(16, &mut rng, batch)
-            .unwrap();
+        data.task(task).buffer().sample_uniform(16, &mut rng, batch).unwrap();
     }
-    let loss = learner
-        .loss(&batches, Weights::Detached)
-        .unwrap()
-        .to_scalar::<f32>()
-        .unwrap() as f64;
+    let loss = learner.loss(&batches, Weights::Detached).unwrap().to_scalar::<f32>().unwrap() as f64;
     // By hand from the network's evaluation action tanh(mean) of each task.
     let mut expected = 0.0;
     for (task, batch) in batches.iter().enumerate() {
         let obs = Tensor::from_slice(&batch.obs, (16, ROW_DIM), &Device::Cpu).unwrap();
-        let predicted = learner
-            .net()
-            .mean_action(&obs, task)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1::<f32>()
-            .unwrap();
-        let se: f64 = predicted
-            .iter()
-            .zip(&batch.actions)
-            .map(|(p, a)| ((p - a) as f64).powi(2))
-            .sum();
+        let predicted = learner.net().mean_action(&obs, task).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let se: f64 = predicted.iter().zip(&batch.actions).map(|(p, a)| ((p - a) as f64).powi(2)).sum();
         expected += se / (16 * ACTION_DIM) as f64;
     }
     assert!((loss - expected).abs() < 1e-5, "{loss} vs {expected}");
-    assert!(
-        learner.loss(&batches[..1], Weights::Online).is_err(),
-        "one batch per task"
-    );
+    assert!(learner.loss(&batches[..1], Weights::Online).is_err(), "one batch per task");
 }
 
 #[test]
 fn multitask_loss_decreases_and_trains_trunk_and_policy_heads_only() {
     let data = experts(3, 200, 4);
     let mut learner = BcLearner::new(multitask_net(3, 5), fast(BcConfig::default())).unwrap();
-    let q_heads: Vec<(String, Var)> = learner
-        .net()
-        .critic_vars()
-        .into_iter()
-        .filter(|(n, _)| !n.starts_with("trunk."))
-        .collect();
+    let q_heads: Vec<(String, Var)> = learner.net().critic_vars().into_iter().filter(|(n, _)| !n.starts_with("trunk.")).collect();
     let q_before = values(&q_heads);
-    let trained_before = values(&BcLearner::<MultitaskActorCritic>::trained_vars(
-        learner.net(),
-    ));
+    let trained_before = values(&BcLearner::<MultitaskActorCritic>::trained_vars(learner.net()));
     let all: Vec<Vec<usize>> = (0..3).map(|t| (0..data.task(t).len()).collect()).collect();
     let start = learner.dataset_loss(&data, &all).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
@@ -185,46 +112,34 @@ fn multitask_loss_decreases_and_trains_trunk_and_policy_heads_only() {
     assert!(end < 0.3 * start, "loss {start} -> {end}");
     assert_eq!(learner.updates(), 300);
     assert_eq!(values(&q_heads), q_before, "Q heads are not part of BC");
-    let trained_after = values(&BcLearner::<MultitaskActorCritic>::trained_vars(
-        learner.net(),
-    ));
+    let trained_after = values(&BcLearner::<MultitaskActorCritic>::trained_vars(learner.net()));
     for (((name, _), before), after) in
-        BcLearner::<MultitaskActorCritic>::trained_vars(learner.net())
-            .iter()
-            .zip(&trained_before)
-            .zip(&trained_after)
+        BcLearner::<MultitaskActorCritic>::trained_vars(learner.net()).iter().zip(&trained_before).zip(&trained_after)
     {
         assert_ne!(before, after, "{name} was trained");
     }
-    assert!(
-        BcLearner::<MultitaskActorCritic>::trained_vars(learner.net())
-            .iter()
-            .any(|(n, _)| n.starts_with("trunk."))
-    );
+    assert!(BcLearner::<MultitaskActorCritic>::trained_vars(learner.net()).iter().any(|(n, _)| n.starts_with("trunk.")));
 }
 
 #[test]
 fn single_task_bc_trains_the_dac_policy() {
     let data = experts(1, 200, 7);
     let net = dac_net(32);
-    let mut learner = BcLearner::new(
-        net,
-        BcConfig {
-            total_updates: 200,
-            eval_every: 50,
-            ..fast(BcConfig::default())
-        },
-    )
-    .unwrap();
+    let mut learner = BcLearner::new(net, BcConfig { total_updates: 200, eval_every: 50, ..fast(BcConfig::default()) }).unwrap();
     let all = vec![(0..200).collect::<Vec<usize>>()];
     let start = learner.dataset_loss(&data, &all).unwrap();
     let mut evals = Vec::new();
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     learner
-        .train(&data, &mut rng, |_, _| {}, |updates, _net| {
-            evals.push(updates);
-            Ok(())
-        })
+        .train(
+            &data,
+            &mut rng,
+            |_, _| {},
+            |updates, _net| {
+                evals.push(updates);
+                Ok(())
+            },
+        )
         .unwrap();
     assert_eq!(evals, vec![50, 100, 150, 200], "evaluation cadence");
     let end = learner.dataset_loss(&data, &all).unwrap();
@@ -244,31 +159,13 @@ fn early_stopping_stops_after_patience_epochs_without_improvement() {
     let data = experts(2, 100, 10);
     // lr 0: the validation loss never changes, so the first epoch stays best and training
     // stops `patience` epochs later.
-    let frozen = BcConfig {
-        lr: 0.0,
-        weight_decay: 0.0,
-        ..fast(BcConfig::default())
-    };
+    let frozen = BcConfig { lr: 0.0, weight_decay: 0.0, ..fast(BcConfig::default()) };
     let mut learner = BcLearner::new(multitask_net(2, 11), frozen).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(12);
-    let report = learner
-        .train_early_stopping(
-            &data,
-            EarlyStopping {
-                patience: 5,
-                ..Default::default()
-            },
-            &mut rng,
-            |_, _| {},
-        )
-        .unwrap();
+    let report = learner.train_early_stopping(&data, EarlyStopping { patience: 5, ..Default::default() }, &mut rng, |_, _| {}).unwrap();
     assert!(report.stopped_early);
     assert_eq!(report.best_epoch, 0);
-    assert_eq!(
-        report.validation_losses.len(),
-        6,
-        "epoch 0 best, then 5 without improvement"
-    );
+    assert_eq!(report.validation_losses.len(), 6, "epoch 0 best, then 5 without improvement");
     // 70 training transitions per task, batches of 64: 2 updates per epoch.
     assert_eq!(report.updates, 12);
 }
@@ -276,31 +173,15 @@ fn early_stopping_stops_after_patience_epochs_without_improvement() {
 #[test]
 fn early_stopping_keeps_the_best_epoch_weights() {
     let data = experts(2, 100, 13);
-    let mut learner = BcLearner::new(
-        multitask_net(2, 14),
-        BcConfig {
-            lr: 3e-3,
-            ..fast(BcConfig::default())
-        },
-    )
-    .unwrap();
+    let mut learner = BcLearner::new(multitask_net(2, 14), BcConfig { lr: 3e-3, ..fast(BcConfig::default()) }).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(15);
-    let params = EarlyStopping {
-        patience: 10,
-        max_epochs: 400,
-        ..Default::default()
-    };
+    let params = EarlyStopping { patience: 10, max_epochs: 400, ..Default::default() };
     let mut epochs = Vec::new();
-    let report = learner
-        .train_early_stopping(&data, params, &mut rng, |epoch, loss| epochs.push((epoch, loss)))
-        .unwrap();
+    let report = learner.train_early_stopping(&data, params, &mut rng, |epoch, loss| epochs.push((epoch, loss))).unwrap();
     let losses = &report.validation_losses;
     let expected: Vec<(usize, f64)> = losses.iter().copied().enumerate().collect();
     assert_eq!(epochs, expected, "on_epoch sees every epoch's validation loss");
-    assert!(
-        report.best_validation_loss < losses[0],
-        "training improved validation: {losses:?}"
-    );
+    assert!(report.best_validation_loss < losses[0], "training improved validation: {losses:?}");
     let best = losses.iter().cloned().fold(f64::INFINITY, f64::min);
     assert_eq!(report.best_validation_loss, best);
     assert_eq!(losses[report.best_epoch], best);
@@ -327,13 +208,6 @@ fn early_stopping_refuses_data_too_small_to_split() {
     let data = experts(1, 1, 16);
     let net = dac_net(8);
     let mut learner = BcLearner::new(net, BcConfig::default()).unwrap();
-    let err = learner
-        .train_early_stopping(
-            &data,
-            EarlyStopping::default(),
-            &mut ChaCha8Rng::seed_from_u64(1),
-            |_, _| {},
-        )
-        .unwrap_err();
+    let err = learner.train_early_stopping(&data, EarlyStopping::default(), &mut ChaCha8Rng::seed_from_u64(1), |_, _| {}).unwrap_err();
     assert!(err.to_string().contains("too few"), "{err}");
 }

@@ -71,7 +71,9 @@ impl EvalRow {
             let v: f64 = text.trim().parse().map_err(|_| format!("{name} {text:?} is not a number"))?;
             if v.is_finite() { Ok(v) } else { Err(format!("{name} {text:?} is not finite")) }
         };
-        let count = |name: &str, text: &str| -> Result<u64, String> { text.trim().parse().map_err(|_| format!("{name} {text:?} is not a whole number")) };
+        let count = |name: &str, text: &str| -> Result<u64, String> {
+            text.trim().parse().map_err(|_| format!("{name} {text:?} is not a whole number"))
+        };
         let success_rate = number("success_rate", success_rate)?;
         if !(0.0..=1.0).contains(&success_rate) {
             return Err(format!("success_rate {success_rate} is outside [0, 1]"));
@@ -83,7 +85,11 @@ impl EvalRow {
             task: Task::from_name(task.trim()).ok_or_else(|| format!("unknown task {task:?}"))?,
             success_rate,
             mean_return: number("mean_return", mean_return)?,
-            mean_success_step: if mean_success_step.trim().is_empty() { None } else { Some(number("mean_success_step", mean_success_step)?) },
+            mean_success_step: if mean_success_step.trim().is_empty() {
+                None
+            } else {
+                Some(number("mean_success_step", mean_success_step)?)
+            },
             episodes: u32::try_from(count("episodes", episodes)?).map_err(|_| format!("episodes {episodes} is too large"))?,
         };
         check_method(&row.method)?;
@@ -187,7 +193,6 @@ impl EvalLog {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -200,7 +205,14 @@ mod tests {
             episode_steps: 360,
             seed: 0,
             tasks: vec![
-                TaskEval { task: Task::Stack, head: 2, success_rate: 0.34, mean_return: 123.456789, mean_success_step: Some(201.5), episodes: vec![] },
+                TaskEval {
+                    task: Task::Stack,
+                    head: 2,
+                    success_rate: 0.34,
+                    mean_return: 123.456789,
+                    mean_success_step: Some(201.5),
+                    episodes: vec![],
+                },
                 TaskEval { task: Task::Reach, head: 4, success_rate: 0.0, mean_return: -0.1, mean_success_step: None, episodes: vec![] },
             ],
         };

@@ -85,11 +85,24 @@ pub fn evaluate(actor: &PolicyActor, cfg: &EvalConfig, progress: &(dyn Fn(EvalPr
             TaskEval::from_episodes(p.task, p.head, episodes)
         })
         .collect();
-    Ok(EvalResult { main_task: cfg.main_task, episodes_per_task: cfg.episodes_per_task, episode_steps: cfg.episode_steps, seed: cfg.seed, tasks })
+    Ok(EvalResult {
+        main_task: cfg.main_task,
+        episodes_per_task: cfg.episodes_per_task,
+        episode_steps: cfg.episode_steps,
+        seed: cfg.seed,
+        tasks,
+    })
 }
 
 /// One episode: reset with `seed`, act with `planned.head` until the task's success or `steps`.
-fn run_episode(env: &mut PlayEnv, actor: &PolicyActor, planned: PlannedTask, variant: ResetVariant, steps: u32, seed: u64) -> Result<EpisodeOutcome, String> {
+fn run_episode(
+    env: &mut PlayEnv,
+    actor: &PolicyActor,
+    planned: PlannedTask,
+    variant: ResetVariant,
+    steps: u32,
+    seed: u64,
+) -> Result<EpisodeOutcome, String> {
     let mut observation = env.reset(seed, variant);
     let mut dense_return = 0.0;
     for _ in 0..steps {
@@ -103,7 +116,6 @@ fn run_episode(env: &mut PlayEnv, actor: &PolicyActor, planned: PlannedTask, var
     }
     Ok(EpisodeOutcome { seed, success: false, steps, dense_return })
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -214,11 +226,16 @@ mod tests {
         assert!(msg(EvalConfig { episode_steps: 0, ..EvalConfig::new(Task::Stack) }, &actor).contains("episode_steps"));
         assert!(msg(EvalConfig { threads: 0, ..EvalConfig::new(Task::Stack) }, &actor).contains("threads"));
         assert!(msg(EvalConfig::new(Task::Insert), &actor).contains("7 tasks"));
-        assert!(msg(EvalConfig { tasks: Some(vec![Task::Insert]), ..EvalConfig::new(Task::Stack) }, &actor).contains("not in stack's task list"));
+        assert!(
+            msg(EvalConfig { tasks: Some(vec![Task::Insert]), ..EvalConfig::new(Task::Stack) }, &actor)
+                .contains("not in stack's task list")
+        );
         assert!(msg(EvalConfig { tasks: Some(vec![Task::Lift, Task::Lift]), ..EvalConfig::new(Task::Stack) }, &actor).contains("twice"));
         assert!(msg(EvalConfig { tasks: Some(vec![]), ..EvalConfig::new(Task::Stack) }, &actor).contains("empty"));
         let single = PolicyActor::random(1, 8, 0).unwrap();
-        assert!(msg(EvalConfig { tasks: Some(vec![Task::Lift]), ..EvalConfig::new(Task::Stack) }, &single).contains("only for the main task"));
+        assert!(
+            msg(EvalConfig { tasks: Some(vec![Task::Lift]), ..EvalConfig::new(Task::Stack) }, &single).contains("only for the main task")
+        );
         assert_eq!(EvalConfig::new(Task::UnstackStack).reset_variant(), ResetVariant::UnstackStack);
         assert_eq!(EvalConfig::new(Task::Stack).reset_variant(), ResetVariant::Default);
     }

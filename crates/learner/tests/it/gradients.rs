@@ -63,7 +63,9 @@ fn discriminator_input_gradient_matches_finite_differences() {
     let x = random(&mut noise, (4, 5));
     let analytic: Vec<Vec<f64>> = disc.input_grad_of_sum(&x, Weights::Online).unwrap().to_vec2().unwrap();
     let base: Vec<Vec<f64>> = x.to_vec2().unwrap();
-    let sum_logits = |rows: &Vec<Vec<f64>>| scalar(&disc.logits(&Tensor::new(rows.clone(), &Device::Cpu).unwrap(), Weights::Online).unwrap().sum_all().unwrap());
+    let sum_logits = |rows: &Vec<Vec<f64>>| {
+        scalar(&disc.logits(&Tensor::new(rows.clone(), &Device::Cpu).unwrap(), Weights::Online).unwrap().sum_all().unwrap())
+    };
     for r in 0..4 {
         for c in 0..5 {
             let mut p = base.clone();

@@ -103,7 +103,8 @@ fn discriminator_loss_by_hand() {
 #[test]
 fn zero_output_layer_gives_penalty_lambda() {
     let l1 = Linear::from_tensors(&t2(&[&[0.5, -0.3], &[0.2, 0.8]]), &Tensor::new(&[0.1f64, -0.2], &dev()).unwrap()).unwrap();
-    let l2 = Linear::from_tensors(&Tensor::zeros((3, 2), DType::F64, &dev()).unwrap(), &Tensor::new(&[0.5f64, -1.0, 2.0], &dev()).unwrap()).unwrap();
+    let l2 = Linear::from_tensors(&Tensor::zeros((3, 2), DType::F64, &dev()).unwrap(), &Tensor::new(&[0.5f64, -1.0, 2.0], &dev()).unwrap())
+        .unwrap();
     let disc = Discriminator::from_mlp(Mlp::from_layers(vec![l1, l2], Activation::Tanh)).unwrap();
     let x = t2(&[&[1.0, 2.0]]);
     let loss = disc.loss(&x, &[x.clone(), x.clone(), x.clone()], &Tensor::full(0.5f64, (3, 2), &dev()).unwrap(), 10.0).unwrap();
@@ -178,7 +179,8 @@ fn log_prob(task: usize, eps: [f64; 2]) -> f64 {
 fn sac_losses_by_hand() {
     let net = hand_net();
     let obs = t2(&[&[0.1, 0.2, 0.0], &[-0.3, 0.5, 0.0]]);
-    let batch = SacBatch { obs: obs.clone(), action: t2(&[&[0.1, -0.2], &[0.3, 0.4]]), next_obs: t2(&[&[0.0, 0.1, 0.0], &[0.2, -0.2, 0.0]]) };
+    let batch =
+        SacBatch { obs: obs.clone(), action: t2(&[&[0.1, -0.2], &[0.3, 0.4]]), next_obs: t2(&[&[0.0, 0.1, 0.0], &[0.2, -0.2, 0.0]]) };
     let rewards = [[0.5, -1.0], [2.0, 0.25]]; // row, task
     let alpha = [0.1, 0.02];
     let eps_next = [[[0.3, -1.2], [0.8, 0.1]], [[-0.5, 0.4], [1.5, -0.9]]]; // task, row, dim

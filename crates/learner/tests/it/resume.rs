@@ -136,7 +136,8 @@ fn reward_clip_bounds_the_rewards_and_nothing_else() {
     assert!(spread > 0.0, "the untrained discriminator gives non-zero logits");
     // A bound inside the logits' range, so some are clipped and some are not.
     let c = spread / 2.0;
-    let clipped = LfgpLearner::new(SIZES, LearnerConfig { reward_clip: c as f64, ..LearnerConfig::default() }, 42, DType::F32, &dev).unwrap();
+    let clipped =
+        LfgpLearner::new(SIZES, LearnerConfig { reward_clip: c as f64, ..LearnerConfig::default() }, 42, DType::F32, &dev).unwrap();
     let clipped_rewards = clipped.rewards(&sac).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
     assert_eq!(raw_rewards.len(), clipped_rewards.len());
     assert!(raw_rewards.iter().any(|r| r.abs() > c) && raw_rewards.iter().any(|r| r.abs() < c));

@@ -76,17 +76,9 @@ pub struct ConditionalWeighted {
 impl ConditionalWeighted {
     /// The scheduler with the reference tables of `main` (see [`conditional_tables`]).
     pub fn new(main: Task) -> Result<ConditionalWeighted, SchedulerError> {
-        let (tasks, (reset_probabilities, conditional)) =
-            conditional_tables(main).ok_or_else(|| SchedulerError::UnsupportedMainTask {
-                kind: "conditional",
-                main: main.name().to_string(),
-            })?;
-        Ok(ConditionalWeighted {
-            tasks,
-            reset_probabilities,
-            conditional,
-            history: Vec::new(),
-        })
+        let (tasks, (reset_probabilities, conditional)) = conditional_tables(main)
+            .ok_or_else(|| SchedulerError::UnsupportedMainTask { kind: "conditional", main: main.name().to_string() })?;
+        Ok(ConditionalWeighted { tasks, reset_probabilities, conditional, history: Vec::new() })
     }
 
     /// The first decision's distribution.
@@ -115,10 +107,7 @@ impl Scheduler for ConditionalWeighted {
         };
         let index = sample_index(&probabilities, rng);
         self.history.push(index);
-        Ok(Decision {
-            index,
-            probabilities,
-        })
+        Ok(Decision { index, probabilities })
     }
     fn end_episode(&mut self, _main_task_rewards: &[f32]) -> Result<(), SchedulerError> {
         Ok(())

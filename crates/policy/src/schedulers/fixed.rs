@@ -1,26 +1,17 @@
 //! Deterministic schedulers: the main task only, and the evaluation scheduler that fixes one
 //! task per episode.
 
-use super::{
-    Decision, MAIN_TASK_INDEX, Scheduler, SchedulerError, check_decision_count, one_hot, task_names,
-};
+use super::{Decision, MAIN_TASK_INDEX, Scheduler, SchedulerError, check_decision_count, one_hot, task_names};
 use lfgp_core::tasks::Task;
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 
 /// A decision known in advance: task `index` of `n` with all the probability, recorded in
 /// `history` (refused past the episode's decision count).
-fn decide_fixed(
-    n: usize,
-    history: &mut Vec<usize>,
-    index: usize,
-) -> Result<Decision, SchedulerError> {
+fn decide_fixed(n: usize, history: &mut Vec<usize>, index: usize) -> Result<Decision, SchedulerError> {
     check_decision_count(history)?;
     history.push(index);
-    Ok(Decision {
-        index,
-        probabilities: one_hot(n, index),
-    })
+    Ok(Decision { index, probabilities: one_hot(n, index) })
 }
 
 /// The main task (index 2) at every decision: the "no scheduler" ablation.
@@ -34,10 +25,7 @@ pub struct Fixed {
 impl Fixed {
     /// Always the main task of `tasks` (index 2, or the last task of a shorter list).
     pub fn new(tasks: Vec<Task>) -> Fixed {
-        Fixed {
-            tasks,
-            history: Vec::new(),
-        }
+        Fixed { tasks, history: Vec::new() }
     }
 
     fn main_index(&self) -> usize {
@@ -85,12 +73,7 @@ impl Recycle {
                 tasks.len()
             )));
         }
-        Ok(Recycle {
-            tasks,
-            block,
-            episodes: 0,
-            history: Vec::new(),
-        })
+        Ok(Recycle { tasks, block, episodes: 0, history: Vec::new() })
     }
 
     /// The task of the current episode (of the first one before any episode began).

@@ -11,10 +11,7 @@
 //! episode, i.e. the per-step returns taken every 45 steps, and
 //! Q(h, a) ← (1 − τ)·Q(h, a) + τ·G with τ = 0.6.
 
-use super::{
-    DECISIONS_PER_EPISODE, Decision, PERIOD, Scheduler, SchedulerError, check_decision_count,
-    sample_index, task_names,
-};
+use super::{DECISIONS_PER_EPISODE, Decision, PERIOD, Scheduler, SchedulerError, check_decision_count, sample_index, task_names};
 use lfgp_core::tasks::Task;
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
@@ -43,13 +40,7 @@ pub struct LearnedParams {
 
 impl Default for LearnedParams {
     fn default() -> Self {
-        LearnedParams {
-            initial_temperature: 360.0,
-            temperature_decay: 0.9995,
-            min_temperature: 0.1,
-            tau: 0.6,
-            gamma: 0.99,
-        }
+        LearnedParams { initial_temperature: 360.0, temperature_decay: 0.9995, min_temperature: 0.1, tau: 0.6, gamma: 0.99 }
     }
 }
 
@@ -70,9 +61,7 @@ impl Learned {
     /// A learned scheduler over `tasks` with an empty (all-zero) Q-table.
     pub fn new(tasks: Vec<Task>, params: LearnedParams) -> Result<Learned, SchedulerError> {
         if tasks.is_empty() {
-            return Err(SchedulerError::InvalidParameter(
-                "the learned scheduler needs at least one task".into(),
-            ));
+            return Err(SchedulerError::InvalidParameter("the learned scheduler needs at least one task".into()));
         }
         let valid = params.initial_temperature > 0.0
             && params.min_temperature > 0.0
@@ -85,13 +74,7 @@ impl Learned {
                 "learned scheduler parameters out of range: {params:?} (temperatures > 0, decay in (0, 1], tau and gamma in [0, 1])"
             )));
         }
-        Ok(Learned {
-            tasks,
-            temperature: params.initial_temperature,
-            params,
-            q_table: BTreeMap::new(),
-            history: Vec::new(),
-        })
+        Ok(Learned { tasks, temperature: params.initial_temperature, params, q_table: BTreeMap::new(), history: Vec::new() })
     }
 
     /// The temperature the next decision uses.
@@ -115,11 +98,7 @@ impl Learned {
 
     /// Q-values of a decision taken after `previous` choices (zeros where never updated).
     pub fn q_values(&self, previous: &[usize]) -> Vec<f64> {
-        let mut q = self
-            .q_table
-            .get(&Self::key(previous))
-            .cloned()
-            .unwrap_or_default();
+        let mut q = self.q_table.get(&Self::key(previous)).cloned().unwrap_or_default();
         // A hand-edited or foreign checkpoint may hold rows of another length: pad or cut.
         q.resize(self.tasks.len(), 0.0);
         q
@@ -175,12 +154,8 @@ impl Scheduler for Learned {
         let probabilities = boltzmann(&self.q_values(&self.history), self.temperature);
         let index = sample_index(&probabilities, rng);
         self.history.push(index);
-        self.temperature =
-            (self.temperature * self.params.temperature_decay).max(self.params.min_temperature);
-        Ok(Decision {
-            index,
-            probabilities,
-        })
+        self.temperature = (self.temperature * self.params.temperature_decay).max(self.params.min_temperature);
+        Ok(Decision { index, probabilities })
     }
     fn end_episode(&mut self, main_task_rewards: &[f32]) -> Result<(), SchedulerError> {
         let decisions = self.history.len();
@@ -188,20 +163,14 @@ impl Scheduler for Learned {
             return Ok(());
         }
         if (decisions - 1) * PERIOD >= main_task_rewards.len() {
-            return Err(SchedulerError::MissingRewards {
-                decisions,
-                steps: main_task_rewards.len(),
-            });
+            return Err(SchedulerError::MissingRewards { decisions, steps: main_task_rewards.len() });
         }
         let returns = self.returns(main_task_rewards);
         let n_tasks = self.tasks.len();
         let tau = self.params.tau;
         for k in 0..decisions {
             let key = Self::key(&self.history[..k]);
-            let q = self
-                .q_table
-                .entry(key)
-                .or_insert_with(|| vec![0.0; n_tasks]);
+            let q = self.q_table.entry(key).or_insert_with(|| vec![0.0; n_tasks]);
             q.resize(n_tasks, 0.0);
             let action = self.history[k];
             q[action] = (1.0 - tau) * q[action] + tau * returns[k * PERIOD];
@@ -225,26 +194,11 @@ mod q_entries {
         q: Vec<f64>,
     }
 
-    pub fn serialize<S: Serializer>(
-        table: &BTreeMap<HistoryKey, Vec<f64>>,
-        s: S,
-    ) -> Result<S::Ok, S::Error> {
-        table
-            .iter()
-            .map(|(k, v)| Entry {
-                history: *k,
-                q: v.clone(),
-            })
-            .collect::<Vec<_>>()
-            .serialize(s)
+    pub fn serialize<S: Serializer>(table: &BTreeMap<HistoryKey, Vec<f64>>, s: S) -> Result<S::Ok, S::Error> {
+        table.iter().map(|(k, v)| Entry { history: *k, q: v.clone() }).collect::<Vec<_>>().serialize(s)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(
-        d: D,
-    ) -> Result<BTreeMap<HistoryKey, Vec<f64>>, D::Error> {
-        Ok(Vec::<Entry>::deserialize(d)?
-            .into_iter()
-            .map(|e| (e.history, e.q))
-            .collect())
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<BTreeMap<HistoryKey, Vec<f64>>, D::Error> {
+        Ok(Vec::<Entry>::deserialize(d)?.into_iter().map(|e| (e.history, e.q)).collect())
     }
 }

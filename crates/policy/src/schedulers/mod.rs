@@ -63,14 +63,10 @@ pub struct Decision {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SchedulerError {
     /// A scheduler name that is none of [`SchedulerKind::NAMES`].
-    #[error(
-        "unknown scheduler {0:?}; expected one of: wrs, wrs_hc, learned, conditional, fixed, recycle"
-    )]
+    #[error("unknown scheduler {0:?}; expected one of: wrs, wrs_hc, learned, conditional, fixed, recycle")]
     UnknownKind(String),
     /// The reference has no handcrafted lists or conditional table for this main task.
-    #[error(
-        "the {kind} scheduler has no reference tables for main task {main}; it supports stack, unstack_stack, bring and insert"
-    )]
+    #[error("the {kind} scheduler has no reference tables for main task {main}; it supports stack, unstack_stack, bring and insert")]
     UnsupportedMainTask {
         /// Scheduler name.
         kind: &'static str,
@@ -78,9 +74,7 @@ pub enum SchedulerError {
         main: String,
     },
     /// More decisions in one episode than the scheduler's history or lists hold.
-    #[error(
-        "decision {decision} in one episode: at most {max} per episode (call begin_episode first)"
-    )]
+    #[error("decision {decision} in one episode: at most {max} per episode (call begin_episode first)")]
     TooManyDecisions {
         /// 0-based number of the refused decision.
         decision: usize,
@@ -88,9 +82,7 @@ pub enum SchedulerError {
         max: usize,
     },
     /// The episode's rewards do not reach the step of one of its decisions.
-    #[error(
-        "the learned scheduler made {decisions} decisions but got rewards for only {steps} steps"
-    )]
+    #[error("the learned scheduler made {decisions} decisions but got rewards for only {steps} steps")]
     MissingRewards {
         /// Decisions made in the episode.
         decisions: usize,
@@ -131,14 +123,7 @@ impl SchedulerKind {
         SchedulerKind::Recycle,
     ];
     /// The accepted names.
-    pub const NAMES: [&'static str; 6] = [
-        "wrs",
-        "wrs_hc",
-        "learned",
-        "conditional",
-        "fixed",
-        "recycle",
-    ];
+    pub const NAMES: [&'static str; 6] = ["wrs", "wrs_hc", "learned", "conditional", "fixed", "recycle"];
 
     /// The name used in params and on the command line.
     pub fn name(self) -> &'static str {
@@ -162,10 +147,7 @@ impl fmt::Display for SchedulerKind {
 impl FromStr for SchedulerKind {
     type Err = SchedulerError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        SchedulerKind::ALL
-            .into_iter()
-            .find(|kind| kind.name() == s)
-            .ok_or_else(|| SchedulerError::UnknownKind(s.to_string()))
+        SchedulerKind::ALL.into_iter().find(|kind| kind.name() == s).ok_or_else(|| SchedulerError::UnknownKind(s.to_string()))
     }
 }
 
@@ -232,19 +214,11 @@ impl AnyScheduler {
         let tasks = task_list(main);
         Ok(match kind {
             SchedulerKind::WeightedRandom => AnyScheduler::Wrs(WeightedRandom::new(tasks)?),
-            SchedulerKind::WeightedRandomHandcrafted => {
-                AnyScheduler::WrsHc(WeightedRandomHandcrafted::new(main)?)
-            }
-            SchedulerKind::Learned => {
-                AnyScheduler::Learned(Learned::new(tasks, LearnedParams::default())?)
-            }
-            SchedulerKind::Conditional => {
-                AnyScheduler::Conditional(ConditionalWeighted::new(main)?)
-            }
+            SchedulerKind::WeightedRandomHandcrafted => AnyScheduler::WrsHc(WeightedRandomHandcrafted::new(main)?),
+            SchedulerKind::Learned => AnyScheduler::Learned(Learned::new(tasks, LearnedParams::default())?),
+            SchedulerKind::Conditional => AnyScheduler::Conditional(ConditionalWeighted::new(main)?),
             SchedulerKind::Fixed => AnyScheduler::Fixed(Fixed::new(tasks)),
-            SchedulerKind::Recycle => {
-                AnyScheduler::Recycle(Recycle::new(tasks, RECYCLE_BLOCK_EPISODES)?)
-            }
+            SchedulerKind::Recycle => AnyScheduler::Recycle(Recycle::new(tasks, RECYCLE_BLOCK_EPISODES)?),
         })
     }
 
@@ -274,9 +248,7 @@ impl AnyScheduler {
         let n = scheduler.tasks().len();
         let history = scheduler.history();
         if n == 0 || history.len() > DECISIONS_PER_EPISODE || history.iter().any(|&i| i >= n) {
-            return Err(serde_json::Error::custom(format!(
-                "scheduler history {history:?} does not fit {n} tasks"
-            )));
+            return Err(serde_json::Error::custom(format!("scheduler history {history:?} does not fit {n} tasks")));
         }
         if let AnyScheduler::Recycle(recycle) = &scheduler
             && recycle.block() == 0
@@ -320,20 +292,13 @@ mod task_names {
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
     pub fn serialize<S: Serializer>(tasks: &[Task], s: S) -> Result<S::Ok, S::Error> {
-        tasks
-            .iter()
-            .map(|t| t.name())
-            .collect::<Vec<_>>()
-            .serialize(s)
+        tasks.iter().map(|t| t.name()).collect::<Vec<_>>().serialize(s)
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Task>, D::Error> {
         Vec::<String>::deserialize(d)?
             .iter()
-            .map(|name| {
-                Task::from_name(name)
-                    .ok_or_else(|| D::Error::custom(format!("unknown task {name:?}")))
-            })
+            .map(|name| Task::from_name(name).ok_or_else(|| D::Error::custom(format!("unknown task {name:?}"))))
             .collect()
     }
 }
@@ -363,10 +328,7 @@ fn one_hot(n: usize, index: usize) -> Vec<f64> {
 /// Refuses a decision beyond [`DECISIONS_PER_EPISODE`] (lists and history keys hold 8).
 fn check_decision_count(history: &[usize]) -> Result<(), SchedulerError> {
     if history.len() >= DECISIONS_PER_EPISODE {
-        return Err(SchedulerError::TooManyDecisions {
-            decision: history.len(),
-            max: DECISIONS_PER_EPISODE,
-        });
+        return Err(SchedulerError::TooManyDecisions { decision: history.len(), max: DECISIONS_PER_EPISODE });
     }
     Ok(())
 }

@@ -21,11 +21,7 @@ fn chi_square(counts: &[u64], probabilities: &[f64]) -> f64 {
 }
 
 /// Runs `episodes` full episodes and counts the chosen task of every decision.
-fn decision_counts(
-    scheduler: &mut dyn Scheduler,
-    episodes: usize,
-    rng: &mut ChaCha8Rng,
-) -> Vec<u64> {
+fn decision_counts(scheduler: &mut dyn Scheduler, episodes: usize, rng: &mut ChaCha8Rng) -> Vec<u64> {
     let mut counts = vec![0u64; scheduler.tasks().len()];
     for _ in 0..episodes {
         scheduler.begin_episode();
@@ -41,9 +37,7 @@ fn decision_counts(
 fn episode_constants_match_the_reference() {
     assert_eq!(PERIOD, 45);
     assert_eq!(DECISIONS_PER_EPISODE, 8);
-    let decision_steps: Vec<usize> = (0..EPISODE_STEPS)
-        .filter(|&s| is_decision_step(s))
-        .collect();
+    let decision_steps: Vec<usize> = (0..EPISODE_STEPS).filter(|&s| is_decision_step(s)).collect();
     assert_eq!(decision_steps, vec![0, 45, 90, 135, 180, 225, 270, 315]);
 }
 
@@ -72,10 +66,7 @@ fn weighted_random_probabilities() {
             assert!((p - 1.0 / 12.0).abs() < 1e-15);
         }
     }
-    assert!(matches!(
-        WeightedRandom::new(vec![Task::Stack]),
-        Err(SchedulerError::InvalidParameter(_))
-    ));
+    assert!(matches!(WeightedRandom::new(vec![Task::Stack]), Err(SchedulerError::InvalidParameter(_))));
 }
 
 #[test]
@@ -119,16 +110,7 @@ fn handcrafted_lists_are_the_reference_lists() {
     assert_eq!(stack_tasks[4], Task::Reach);
     assert_eq!(stack_tasks[5], Task::MoveObject);
     let insert_tasks = task_list(Task::Insert);
-    assert_eq!(
-        &insert_tasks[2..],
-        &[
-            Task::Insert,
-            Task::Bring,
-            Task::Lift,
-            Task::Reach,
-            Task::MoveObject
-        ]
-    );
+    assert_eq!(&insert_tasks[2..], &[Task::Insert, Task::Bring, Task::Lift, Task::Reach, Task::MoveObject]);
     assert!(matches!(
         AnyScheduler::new(SchedulerKind::WeightedRandomHandcrafted, Task::Lift),
         Err(SchedulerError::UnsupportedMainTask { kind: "wrs_hc", .. })
@@ -156,17 +138,10 @@ fn handcrafted_episodes_follow_one_list_for_all_eight_decisions() {
             chosen.push(d.index);
         }
         if let Some(list) = scheduler.following() {
-            assert_eq!(
-                chosen,
-                lists[list].to_vec(),
-                "a followed list is followed exactly"
-            );
+            assert_eq!(chosen, lists[list].to_vec(), "a followed list is followed exactly");
             per_list[list] += 1;
         }
-        assert!(
-            scheduler.choose(&mut r).is_err(),
-            "a ninth decision is refused"
-        );
+        assert!(scheduler.choose(&mut r).is_err(), "a ninth decision is refused");
     }
     // About half the episodes follow a list (binomial sd 0.0042 of the share), uniformly.
     let followed: u64 = per_list.iter().sum();
@@ -174,10 +149,7 @@ fn handcrafted_episodes_follow_one_list_for_all_eight_decisions() {
     assert!((share - 0.5).abs() < 0.02, "handcrafted share {share}");
     let uniform = vec![1.0 / lists.len() as f64; lists.len()];
     let stat = chi_square(&per_list, &uniform);
-    assert!(
-        stat < 22.5,
-        "chi-square {stat} (6 dof, 0.999 quantile 22.5) for {per_list:?}"
-    );
+    assert!(stat < 22.5, "chi-square {stat} (6 dof, 0.999 quantile 22.5) for {per_list:?}");
 }
 
 #[test]
@@ -227,24 +199,13 @@ fn learned_temperature_schedule_reaches_the_floor_after_16374_decisions() {
 
 #[test]
 fn learned_choice_is_boltzmann_over_the_history_row() {
-    let params = LearnedParams {
-        initial_temperature: 2.0,
-        temperature_decay: 1.0,
-        min_temperature: 0.1,
-        ..Default::default()
-    };
+    let params = LearnedParams { initial_temperature: 2.0, temperature_decay: 1.0, min_temperature: 0.1, ..Default::default() };
     let mut scheduler = Learned::new(task_list(Task::Stack), params).unwrap();
     // One episode choosing [a0, a1] with hand-set returns gives the first row a known value.
     let mut r = rng(3);
     scheduler.begin_episode();
     let first = scheduler.choose(&mut r).unwrap();
-    assert!(
-        first
-            .probabilities
-            .iter()
-            .all(|&p| (p - 1.0 / 6.0).abs() < 1e-15),
-        "all-zero Q is uniform"
-    );
+    assert!(first.probabilities.iter().all(|&p| (p - 1.0 / 6.0).abs() < 1e-15), "all-zero Q is uniform");
     let mut rewards = vec![0.0f32; 45];
     rewards[0] = 5.0;
     scheduler.end_episode(&rewards).unwrap();
@@ -254,11 +215,7 @@ fn learned_choice_is_boltzmann_over_the_history_row() {
     let d = scheduler.choose(&mut r).unwrap();
     let z = 5.0 + (3.0f64 / 2.0).exp();
     for (i, &p) in d.probabilities.iter().enumerate() {
-        let expected = if i == first.index {
-            (3.0f64 / 2.0).exp() / z
-        } else {
-            1.0 / z
-        };
+        let expected = if i == first.index { (3.0f64 / 2.0).exp() / z } else { 1.0 / z };
         assert!((p - expected).abs() < 1e-12, "task {i}: {p} vs {expected}");
     }
     assert_eq!(scheduler.greedy(&[]), first.index);
@@ -276,9 +233,7 @@ fn learned_q_table_update_on_a_hand_computed_episode() {
     let g1 = 0.99f64.powi(5) + 2.0 * 0.99f64.powi(54);
     let g2 = 2.0 * 0.99f64.powi(9);
     scheduler.begin_episode();
-    let chosen: Vec<usize> = (0..3)
-        .map(|_| scheduler.choose(&mut r).unwrap().index)
-        .collect();
+    let chosen: Vec<usize> = (0..3).map(|_| scheduler.choose(&mut r).unwrap().index).collect();
     scheduler.end_episode(&rewards).unwrap();
     let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
     assert!(close(scheduler.q_values(&[])[chosen[0]], 0.6 * g0));
@@ -286,10 +241,7 @@ fn learned_q_table_update_on_a_hand_computed_episode() {
     assert!(close(scheduler.q_values(&chosen[..2])[chosen[2]], 0.6 * g2));
     assert_eq!(scheduler.updated_entries(), 3);
     // Keys are the previous choices padded with −1 to length 7.
-    assert_eq!(
-        Learned::key(&chosen[..2]),
-        [chosen[0] as i32, chosen[1] as i32, -1, -1, -1, -1, -1]
-    );
+    assert_eq!(Learned::key(&chosen[..2]), [chosen[0] as i32, chosen[1] as i32, -1, -1, -1, -1, -1]);
     // Other tasks' entries of those rows stay 0.
     let row0 = scheduler.q_values(&[]);
     assert_eq!(row0.iter().filter(|&&v| v == 0.0).count(), 5);
@@ -312,31 +264,17 @@ fn learned_refuses_rewards_that_miss_a_decision() {
     scheduler.choose(&mut r).unwrap();
     scheduler.choose(&mut r).unwrap();
     // The second decision is at step 45: 45 rewards do not reach it.
-    assert_eq!(
-        scheduler.end_episode(&[0.0; 45]),
-        Err(SchedulerError::MissingRewards {
-            decisions: 2,
-            steps: 45
-        })
-    );
+    assert_eq!(scheduler.end_episode(&[0.0; 45]), Err(SchedulerError::MissingRewards { decisions: 2, steps: 45 }));
     assert!(scheduler.end_episode(&[0.0; 46]).is_ok());
     assert!(matches!(
-        Learned::new(
-            task_list(Task::Stack),
-            LearnedParams {
-                tau: 1.5,
-                ..Default::default()
-            }
-        ),
+        Learned::new(task_list(Task::Stack), LearnedParams { tau: 1.5, ..Default::default() }),
         Err(SchedulerError::InvalidParameter(_))
     ));
 }
 
 #[test]
 fn conditional_tables_match_the_reference() {
-    let close = |a: &[f64], b: &[f64]| {
-        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12)
-    };
+    let close = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
     let s = 1.0 / 6.0;
     let f = 1.0 / 15.0;
     for main in [Task::Stack, Task::Bring] {
@@ -349,10 +287,7 @@ fn conditional_tables_match_the_reference() {
         }
         assert!(close(c.conditional(2), &[0.4, 0.0, 0.4, f, f, f]));
         assert!(close(c.conditional(3), &[0.0, 0.0, 0.5, 0.25, 0.0, 0.25]));
-        assert!(close(
-            c.conditional(4),
-            &[0.0, 0.125, 0.5, 0.125, 0.125, 0.125]
-        ));
+        assert!(close(c.conditional(4), &[0.0, 0.125, 0.5, 0.125, 0.125, 0.125]));
     }
     let c = ConditionalWeighted::new(Task::Insert).unwrap();
     let base = [0.0, 0.0, 0.5, 0.125, 0.125, 0.125, 0.125];
@@ -360,42 +295,17 @@ fn conditional_tables_match_the_reference() {
     for prev in [0, 1, 6] {
         assert!(close(c.conditional(prev), &base));
     }
-    assert!(close(
-        c.conditional(2),
-        &[0.4, 0.0, 0.4, 0.05, 0.05, 0.05, 0.05]
-    ));
-    assert!(close(
-        c.conditional(3),
-        &[0.0, 0.0, 0.8, 0.05, 0.05, 0.05, 0.05]
-    ));
+    assert!(close(c.conditional(2), &[0.4, 0.0, 0.4, 0.05, 0.05, 0.05, 0.05]));
+    assert!(close(c.conditional(3), &[0.0, 0.0, 0.8, 0.05, 0.05, 0.05, 0.05]));
     assert!(close(c.conditional(4), &[0.0, 0.0, 0.5, s, s, 0.0, s]));
-    assert!(close(
-        c.conditional(5),
-        &[0.0, 0.1, 0.5, 0.1, 0.1, 0.1, 0.1]
-    ));
+    assert!(close(c.conditional(5), &[0.0, 0.1, 0.5, 0.1, 0.1, 0.1, 0.1]));
     let c = ConditionalWeighted::new(Task::UnstackStack).unwrap();
-    assert_eq!(
-        c.tasks()[3],
-        Task::Unstack,
-        "the unstack_stack table indexes the expert's seven tasks"
-    );
-    assert!(close(
-        c.reset_probabilities(),
-        &[0.0, 0.0, 0.35, 0.35, 0.1, 0.1, 0.1]
-    ));
+    assert_eq!(c.tasks()[3], Task::Unstack, "the unstack_stack table indexes the expert's seven tasks");
+    assert!(close(c.reset_probabilities(), &[0.0, 0.0, 0.35, 0.35, 0.1, 0.1, 0.1]));
     assert!(close(c.conditional(2), &[0.4, 0.0, 0.4, 0.0, f, f, f]));
-    assert!(close(
-        c.conditional(3),
-        &[0.0, 0.0, 0.5, 0.2, 0.1, 0.1, 0.1]
-    ));
-    assert!(close(
-        c.conditional(4),
-        &[0.0, 0.0, 0.5, 0.0, 0.25, 0.0, 0.25]
-    ));
-    assert!(close(
-        c.conditional(5),
-        &[0.0, 0.125, 0.5, 0.0, 0.125, 0.125, 0.125]
-    ));
+    assert!(close(c.conditional(3), &[0.0, 0.0, 0.5, 0.2, 0.1, 0.1, 0.1]));
+    assert!(close(c.conditional(4), &[0.0, 0.0, 0.5, 0.0, 0.25, 0.0, 0.25]));
+    assert!(close(c.conditional(5), &[0.0, 0.125, 0.5, 0.0, 0.125, 0.125, 0.125]));
     for prev in [0, 1, 6] {
         assert!(close(c.conditional(prev), &[0.0, 0.0, 0.5, 0.0, s, s, s]));
     }
@@ -403,10 +313,7 @@ fn conditional_tables_match_the_reference() {
         let c = ConditionalWeighted::new(main).unwrap();
         assert!((c.reset_probabilities().iter().sum::<f64>() - 1.0).abs() < 1e-12);
         for prev in 0..c.tasks().len() {
-            assert!(
-                (c.conditional(prev).iter().sum::<f64>() - 1.0).abs() < 1e-12,
-                "{main} row {prev}"
-            );
+            assert!((c.conditional(prev).iter().sum::<f64>() - 1.0).abs() < 1e-12, "{main} row {prev}");
         }
     }
     assert!(ConditionalWeighted::new(Task::Reach).is_err());
@@ -425,11 +332,7 @@ fn conditional_choices_follow_the_previous_task_row() {
         first[prev] += 1;
         for _ in 1..DECISIONS_PER_EPISODE {
             let d = c.choose(&mut r).unwrap();
-            assert!(
-                c.conditional(prev)[d.index] > 0.0,
-                "impossible transition {prev} → {}",
-                d.index
-            );
+            assert!(c.conditional(prev)[d.index] > 0.0, "impossible transition {prev} → {}", d.index);
             assert_eq!(d.probabilities, c.conditional(prev));
             if prev == 3 {
                 after_lift[d.index] += 1;
@@ -439,10 +342,7 @@ fn conditional_choices_follow_the_previous_task_row() {
     }
     assert_eq!(first[0] + first[1], 0, "never Open or Close first");
     let stat = chi_square(&after_lift, c.conditional(3));
-    assert!(
-        stat < 13.9,
-        "chi-square {stat} (2 dof, 0.999 quantile 13.8) for {after_lift:?}"
-    );
+    assert!(stat < 13.9, "chi-square {stat} (2 dof, 0.999 quantile 13.8) for {after_lift:?}");
 }
 
 #[test]
@@ -455,13 +355,7 @@ fn fixed_always_picks_the_main_task() {
         assert_eq!(s.tasks()[d.index], Task::Bring);
         assert_eq!(d.probabilities, vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
     }
-    assert_eq!(
-        s.choose(&mut r),
-        Err(SchedulerError::TooManyDecisions {
-            decision: 8,
-            max: 8
-        })
-    );
+    assert_eq!(s.choose(&mut r), Err(SchedulerError::TooManyDecisions { decision: 8, max: 8 }));
 }
 
 #[test]
@@ -473,11 +367,7 @@ fn recycle_cycles_tasks_in_blocks_of_episodes() {
         s.begin_episode();
         let first = s.choose(&mut r).unwrap().index;
         for _ in 1..5 {
-            assert_eq!(
-                s.choose(&mut r).unwrap().index,
-                first,
-                "one task for the whole episode"
-            );
+            assert_eq!(s.choose(&mut r).unwrap().index, first, "one task for the whole episode");
         }
         s.end_episode(&[]).unwrap();
         per_episode.push(first);
@@ -485,9 +375,7 @@ fn recycle_cycles_tasks_in_blocks_of_episodes() {
     assert_eq!(per_episode, vec![0, 0, 1, 1, 2, 2, 0, 0]);
     assert!(Recycle::new(task_list(Task::Stack), 0).is_err());
     let reference = AnyScheduler::new(SchedulerKind::Recycle, Task::Stack).unwrap();
-    let AnyScheduler::Recycle(reference) = reference else {
-        panic!("recycle")
-    };
+    let AnyScheduler::Recycle(reference) = reference else { panic!("recycle") };
     assert_eq!(reference.block(), 50);
 }
 
@@ -513,11 +401,7 @@ fn json_state_resumes_exactly() {
         let mut resumed = AnyScheduler::from_json(&json).unwrap();
         assert_eq!(resumed, straight, "{kind}: state round-trips through JSON");
         let mut r2 = r.clone();
-        assert_eq!(
-            run(&mut straight, &mut r, 30),
-            run(&mut resumed, &mut r2, 30),
-            "{kind}"
-        );
+        assert_eq!(run(&mut straight, &mut r, 30), run(&mut resumed, &mut r2, 30), "{kind}");
         assert_eq!(resumed.to_json(), straight.to_json());
     }
     assert!(AnyScheduler::from_json("{\"kind\":\"wrs\",\"tasks\":[\"stak\"]}").is_err());

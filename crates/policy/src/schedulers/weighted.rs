@@ -1,9 +1,6 @@
 //! The weighted random scheduler and its handcrafted-list variant (the LfGP default).
 
-use super::{
-    Decision, MAIN_TASK_INDEX, Scheduler, SchedulerError, check_decision_count, one_hot,
-    sample_index, task_names,
-};
+use super::{Decision, MAIN_TASK_INDEX, Scheduler, SchedulerError, check_decision_count, one_hot, sample_index, task_names};
 use lfgp_core::tasks::{Task, task_list};
 use rand::{Rng, RngCore};
 use serde::{Deserialize, Serialize};
@@ -27,11 +24,7 @@ impl WeightedRandom {
     /// A weighted random scheduler over `tasks` (main task at index 2, at least 3 tasks).
     pub fn new(tasks: Vec<Task>) -> Result<WeightedRandom, SchedulerError> {
         let probabilities = weighted_probabilities(tasks.len())?;
-        Ok(WeightedRandom {
-            tasks,
-            probabilities,
-            history: Vec::new(),
-        })
+        Ok(WeightedRandom { tasks, probabilities, history: Vec::new() })
     }
 
     /// The fixed distribution of every decision.
@@ -65,10 +58,7 @@ impl Scheduler for WeightedRandom {
         check_decision_count(&self.history)?;
         let index = sample_index(&self.probabilities, rng);
         self.history.push(index);
-        Ok(Decision {
-            index,
-            probabilities: self.probabilities.clone(),
-        })
+        Ok(Decision { index, probabilities: self.probabilities.clone() })
     }
     fn end_episode(&mut self, _main_task_rewards: &[f32]) -> Result<(), SchedulerError> {
         Ok(())
@@ -123,19 +113,11 @@ pub struct WeightedRandomHandcrafted {
 impl WeightedRandomHandcrafted {
     /// The scheduler for `main`'s task list; main tasks without reference lists are refused.
     pub fn new(main: Task) -> Result<WeightedRandomHandcrafted, SchedulerError> {
-        let lists = handcrafted_lists(main).ok_or_else(|| SchedulerError::UnsupportedMainTask {
-            kind: "wrs_hc",
-            main: main.name().to_string(),
-        })?;
+        let lists =
+            handcrafted_lists(main).ok_or_else(|| SchedulerError::UnsupportedMainTask { kind: "wrs_hc", main: main.name().to_string() })?;
         let tasks = task_list(main);
         let probabilities = weighted_probabilities(tasks.len())?;
-        Ok(WeightedRandomHandcrafted {
-            tasks,
-            probabilities,
-            lists,
-            following: None,
-            history: Vec::new(),
-        })
+        Ok(WeightedRandomHandcrafted { tasks, probabilities, lists, following: None, history: Vec::new() })
     }
 
     /// The handcrafted lists this scheduler draws from.
@@ -151,11 +133,7 @@ impl WeightedRandomHandcrafted {
     /// The first decision's distribution: the mixture of the lists' first entries and `wrs`.
     pub fn first_decision_probabilities(&self) -> Vec<f64> {
         let per_list = HANDCRAFT_EPSILON / self.lists.len() as f64;
-        let mut p: Vec<f64> = self
-            .probabilities
-            .iter()
-            .map(|q| (1.0 - HANDCRAFT_EPSILON) * q)
-            .collect();
+        let mut p: Vec<f64> = self.probabilities.iter().map(|q| (1.0 - HANDCRAFT_EPSILON) * q).collect();
         for list in &self.lists {
             p[list[0]] += per_list;
         }
@@ -178,27 +156,15 @@ impl Scheduler for WeightedRandomHandcrafted {
             if rng.random::<f64>() < HANDCRAFT_EPSILON {
                 let list = rng.random_range(0..self.lists.len());
                 self.following = Some(list);
-                Decision {
-                    index: self.lists[list][0],
-                    probabilities,
-                }
+                Decision { index: self.lists[list][0], probabilities }
             } else {
-                Decision {
-                    index: sample_index(&self.probabilities, rng),
-                    probabilities,
-                }
+                Decision { index: sample_index(&self.probabilities, rng), probabilities }
             }
         } else if let Some(list) = self.following {
             let index = self.lists[list][self.history.len()];
-            Decision {
-                index,
-                probabilities: one_hot(self.tasks.len(), index),
-            }
+            Decision { index, probabilities: one_hot(self.tasks.len(), index) }
         } else {
-            Decision {
-                index: sample_index(&self.probabilities, rng),
-                probabilities: self.probabilities.clone(),
-            }
+            Decision { index: sample_index(&self.probabilities, rng), probabilities: self.probabilities.clone() }
         };
         self.history.push(decision.index);
         Ok(decision)

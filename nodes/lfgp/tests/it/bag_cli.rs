@@ -47,7 +47,11 @@ fn info_and_check_report_a_demonstration_bag() {
     write_bag(&killed, 3, false);
     let out = wait_bounded(lfgp(0, &["bag", "check", killed.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag check");
     assert!(!out.status.success(), "an unfinished bag must not pass: {:?}", text(&out));
-    let out = wait_bounded(lfgp(0, &["bag", "check", "--recover", killed.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag check --recover");
+    let out = wait_bounded(
+        lfgp(0, &["bag", "check", "--recover", killed.to_str().unwrap()]).spawn().unwrap(),
+        Duration::from_secs(30),
+        "bag check --recover",
+    );
     let (stdout, stderr) = text(&out);
     assert!(out.status.success() && stdout.contains("bag ok"), "{stdout}\n{stderr}");
     assert!(stderr.contains("recovered"), "{stderr}");

@@ -26,7 +26,11 @@ fn log_span_s(bag: &Path) -> f64 {
 }
 
 fn value(line: &str, key: &str) -> f64 {
-    line.split_whitespace().find_map(|kv| kv.strip_prefix(&format!("{key}="))).unwrap_or_else(|| panic!("no {key} in {line}")).parse().unwrap()
+    line.split_whitespace()
+        .find_map(|kv| kv.strip_prefix(&format!("{key}=")))
+        .unwrap_or_else(|| panic!("no {key} in {line}"))
+        .parse()
+        .unwrap()
 }
 
 #[test]
@@ -35,7 +39,9 @@ fn a_replay_recorded_again_has_every_message_with_the_same_bytes() {
     let tmp = Scratch::new("play-record");
     let original = tmp.join("original");
     let made = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "10", "--seed", "2", "--out", original.to_str().unwrap()]).spawn().unwrap(),
+        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "10", "--seed", "2", "--out", original.to_str().unwrap()])
+            .spawn()
+            .unwrap(),
         Duration::from_secs(120),
         "lfgp expert",
     );
@@ -48,14 +54,38 @@ fn a_replay_recorded_again_has_every_message_with_the_same_bytes() {
     let copy = tmp.join("copy");
     let recorder = lfgp(
         domain,
-        &["bag", "record", copy.to_str().unwrap(), "--all", "--max-messages", &total.to_string(), "--custom", "purpose=replay test", "--ros-args", "-r", "__ns:=/replay"],
+        &[
+            "bag",
+            "record",
+            copy.to_str().unwrap(),
+            "--all",
+            "--max-messages",
+            &total.to_string(),
+            "--custom",
+            "purpose=replay test",
+            "--ros-args",
+            "-r",
+            "__ns:=/replay",
+        ],
     )
     .spawn()
     .unwrap();
     let rate = 4.0;
     let player = lfgp(
         domain,
-        &["bag", "play", original.to_str().unwrap(), "--rate", &rate.to_string(), "--wait-for-subscribers-s", "30", "--quiet", "--ros-args", "-r", "__ns:=/replay"],
+        &[
+            "bag",
+            "play",
+            original.to_str().unwrap(),
+            "--rate",
+            &rate.to_string(),
+            "--wait-for-subscribers-s",
+            "30",
+            "--quiet",
+            "--ros-args",
+            "-r",
+            "__ns:=/replay",
+        ],
     )
     .spawn()
     .unwrap();
@@ -91,8 +121,26 @@ fn a_replay_recorded_again_has_every_message_with_the_same_bytes() {
 
     // As fast as it goes (rate 1000): still nothing lost, in the bag's own namespace.
     let fast = tmp.join("fast");
-    let recorder = lfgp(domain, &["bag", "record", fast.to_str().unwrap(), "--topics", "observation", "command", "intention", "task_status", "--max-messages", &total.to_string()]).spawn().unwrap();
-    let player = lfgp(domain, &["bag", "play", original.to_str().unwrap(), "--rate", "1000", "--wait-for-subscribers-s", "30", "--quiet"]).spawn().unwrap();
+    let recorder = lfgp(
+        domain,
+        &[
+            "bag",
+            "record",
+            fast.to_str().unwrap(),
+            "--topics",
+            "observation",
+            "command",
+            "intention",
+            "task_status",
+            "--max-messages",
+            &total.to_string(),
+        ],
+    )
+    .spawn()
+    .unwrap();
+    let player = lfgp(domain, &["bag", "play", original.to_str().unwrap(), "--rate", "1000", "--wait-for-subscribers-s", "30", "--quiet"])
+        .spawn()
+        .unwrap();
     let played = wait_bounded(player, Duration::from_secs(60), "bag play --rate 1000");
     let record = wait_bounded(recorder, Duration::from_secs(30), "bag record");
     assert!(played.status.success() && record.status.success(), "{:?}\n{:?}", text(&played), text(&record));
@@ -101,16 +149,47 @@ fn a_replay_recorded_again_has_every_message_with_the_same_bytes() {
     // One topic (--topics), renamed (--remap) to a name the contract does not know (so the
     // recorder learns its type from discovery), from half-way through (--start-offset-s).
     let reader = BagReader::open(&original).unwrap();
-    let observations: Vec<(u64, Vec<u8>)> = reader.messages_on(&["/lfgp/observation"]).unwrap().map(|m| m.unwrap()).map(|m| (m.log_time, m.data)).collect();
+    let observations: Vec<(u64, Vec<u8>)> =
+        reader.messages_on(&["/lfgp/observation"]).unwrap().map(|m| m.unwrap()).map(|m| (m.log_time, m.data)).collect();
     let offset_s = (span / 2.0).floor();
     let from = observations[0].0 + (offset_s * 1e9) as u64;
     let tail: Vec<Vec<u8>> = observations.iter().filter(|(t, _)| *t >= from).map(|(_, d)| d.clone()).collect();
     assert!(!tail.is_empty() && tail.len() < observations.len());
     let part = tmp.join("part");
-    let recorder = lfgp(domain, &["bag", "record", part.to_str().unwrap(), "--topics", "/copy/states", "--discovery-timeout-s", "30", "--max-messages", &tail.len().to_string()]).spawn().unwrap();
+    let recorder = lfgp(
+        domain,
+        &[
+            "bag",
+            "record",
+            part.to_str().unwrap(),
+            "--topics",
+            "/copy/states",
+            "--discovery-timeout-s",
+            "30",
+            "--max-messages",
+            &tail.len().to_string(),
+        ],
+    )
+    .spawn()
+    .unwrap();
     let player = lfgp(
         domain,
-        &["bag", "play", original.to_str().unwrap(), "--topics", "/lfgp/observation", "--remap", "/lfgp/observation:=/copy/states", "--start-offset-s", &offset_s.to_string(), "--rate", "20", "--wait-for-subscribers-s", "30", "--quiet"],
+        &[
+            "bag",
+            "play",
+            original.to_str().unwrap(),
+            "--topics",
+            "/lfgp/observation",
+            "--remap",
+            "/lfgp/observation:=/copy/states",
+            "--start-offset-s",
+            &offset_s.to_string(),
+            "--rate",
+            "20",
+            "--wait-for-subscribers-s",
+            "30",
+            "--quiet",
+        ],
     )
     .spawn()
     .unwrap();
@@ -139,7 +218,10 @@ fn recording_a_live_simulator_and_stopping_with_sigint_leaves_a_valid_bag() {
     let recorder = lfgp(domain, &["bag", "record", out.to_str().unwrap(), "--all", "--compression", "lz4"]).spawn().unwrap();
     // Lockstep without a policy: the pending observation is re-published every 100 ms.
     let deadline = std::time::Instant::now() + Duration::from_secs(40);
-    while !out.join("metadata.yaml").exists() && std::fs::read_dir(&out).map_or(true, |d| d.count() == 0) && std::time::Instant::now() < deadline {
+    while !out.join("metadata.yaml").exists()
+        && std::fs::read_dir(&out).map_or(true, |d| d.count() == 0)
+        && std::time::Instant::now() < deadline
+    {
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_secs(4));
@@ -165,15 +247,26 @@ fn recording_a_live_simulator_and_stopping_with_sigint_leaves_a_valid_bag() {
 fn bad_requests_fail_clearly() {
     let domain = lfgp_test_support::domain();
     let tmp = Scratch::new("bag-bad");
-    let missing = wait_bounded(lfgp(domain, &["bag", "play", tmp.join("nothing").to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag play");
+    let missing = wait_bounded(
+        lfgp(domain, &["bag", "play", tmp.join("nothing").to_str().unwrap()]).spawn().unwrap(),
+        Duration::from_secs(30),
+        "bag play",
+    );
     assert!(!missing.status.success() && text(&missing).1.contains("cannot open"), "{:?}", text(&missing));
     let out = tmp.join("rec");
-    let unknown =
-        wait_bounded(lfgp(domain, &["bag", "record", out.to_str().unwrap(), "--topics", "/chatter", "--discovery-timeout-s", "1"]).spawn().unwrap(), Duration::from_secs(30), "bag record");
+    let unknown = wait_bounded(
+        lfgp(domain, &["bag", "record", out.to_str().unwrap(), "--topics", "/chatter", "--discovery-timeout-s", "1"]).spawn().unwrap(),
+        Duration::from_secs(30),
+        "bag record",
+    );
     let (_, err) = text(&unknown);
     assert!(!unknown.status.success() && err.contains("/chatter") && err.contains("type is unknown"), "{err}");
     assert!(!out.exists(), "nothing is created for a request that cannot be recorded");
-    let custom = wait_bounded(lfgp(domain, &["bag", "record", out.to_str().unwrap(), "--all", "--custom", "novalue"]).spawn().unwrap(), Duration::from_secs(30), "bag record");
+    let custom = wait_bounded(
+        lfgp(domain, &["bag", "record", out.to_str().unwrap(), "--all", "--custom", "novalue"]).spawn().unwrap(),
+        Duration::from_secs(30),
+        "bag record",
+    );
     assert!(!custom.status.success() && text(&custom).1.contains("KEY=VALUE"), "{:?}", text(&custom));
 }
 
@@ -183,13 +276,14 @@ fn bad_requests_fail_clearly() {
 fn answering_agent(domain: u16, namespace: &str, stop: std::sync::Arc<std::sync::atomic::AtomicBool>) -> std::thread::JoinHandle<usize> {
     use futures::StreamExt as _;
     use lfgp_msgs::msg::{Command, Intention, Observation, TaskStatus};
-    use lfgp_runtime::{qos, DdsConfig, DiscoveryRange, NodeSpec, RosArgs, RosNode};
+    use lfgp_runtime::{DdsConfig, DiscoveryRange, NodeSpec, RosArgs, RosNode, qos};
     let namespace = namespace.to_string();
     std::thread::spawn(move || {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
         runtime.block_on(async move {
             let context = DdsConfig { domain_id: domain, range: DiscoveryRange::Localhost }.context().unwrap();
-            let mut node = RosNode::start(&context, NodeSpec { namespace, ..NodeSpec::new("agent", Vec::new()) }, RosArgs::default()).unwrap();
+            let mut node =
+                RosNode::start(&context, NodeSpec { namespace, ..NodeSpec::new("agent", Vec::new()) }, RosArgs::default()).unwrap();
             let observations = node.subscription::<Observation>("observation", qos::control_stream()).unwrap();
             // Subscribed only so that the player, waiting for subscribers, sees every topic matched.
             let _intentions = node.subscription::<Intention>("intention", qos::intention()).unwrap();
@@ -202,7 +296,13 @@ fn answering_agent(domain: u16, namespace: &str, stop: std::sync::Arc<std::sync:
                 match tokio::time::timeout(Duration::from_millis(300), stream.next()).await {
                     Ok(Some(Ok((obs, _)))) => {
                         if answered.insert((obs.id.episode, obs.id.step)) {
-                            let cmd = Command { id: obs.id.clone(), action: [0.1, 0.0, 0.0, -1.0], task: "live".into(), source: "test-agent".into(), ..Command::default() };
+                            let cmd = Command {
+                                id: obs.id.clone(),
+                                action: [0.1, 0.0, 0.0, -1.0],
+                                task: "live".into(),
+                                source: "test-agent".into(),
+                                ..Command::default()
+                            };
                             commands.async_publish(cmd.clone()).await.unwrap();
                             last = Some(cmd);
                         }
@@ -225,7 +325,9 @@ fn lockstep_play_waits_for_a_live_agent_to_answer_every_observation() {
     let tmp = Scratch::new("play-lockstep");
     let bag = tmp.join("bag");
     let made = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "5", "--seed", "8", "--out", bag.to_str().unwrap()]).spawn().unwrap(),
+        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "5", "--seed", "8", "--out", bag.to_str().unwrap()])
+            .spawn()
+            .unwrap(),
         Duration::from_secs(120),
         "lfgp expert",
     );
@@ -237,7 +339,23 @@ fn lockstep_play_waits_for_a_live_agent_to_answer_every_observation() {
 
     // Without an agent, lockstep stops at the first answered observation, with a clear error.
     let alone = wait_bounded(
-        lfgp(domain, &["bag", "play", bag.to_str().unwrap(), "--lockstep", "--lockstep-timeout-s", "2", "--quiet", "--ros-args", "-r", "__ns:=/nobody"]).spawn().unwrap(),
+        lfgp(
+            domain,
+            &[
+                "bag",
+                "play",
+                bag.to_str().unwrap(),
+                "--lockstep",
+                "--lockstep-timeout-s",
+                "2",
+                "--quiet",
+                "--ros-args",
+                "-r",
+                "__ns:=/nobody",
+            ],
+        )
+        .spawn()
+        .unwrap(),
         Duration::from_secs(60),
         "bag play --lockstep",
     );
@@ -246,7 +364,23 @@ fn lockstep_play_waits_for_a_live_agent_to_answer_every_observation() {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let agent = answering_agent(domain, "/lock", stop.clone());
     let played = wait_bounded(
-        lfgp(domain, &["bag", "play", bag.to_str().unwrap(), "--lockstep", "--wait-for-subscribers-s", "30", "--quiet", "--ros-args", "-r", "__ns:=/lock"]).spawn().unwrap(),
+        lfgp(
+            domain,
+            &[
+                "bag",
+                "play",
+                bag.to_str().unwrap(),
+                "--lockstep",
+                "--wait-for-subscribers-s",
+                "30",
+                "--quiet",
+                "--ros-args",
+                "-r",
+                "__ns:=/lock",
+            ],
+        )
+        .spawn()
+        .unwrap(),
         Duration::from_secs(120),
         "bag play --lockstep",
     );

@@ -105,10 +105,10 @@ pub fn text(out: &Output) -> (String, String) {
 
 /// The peer's one-line JSON result.
 pub fn peer_result(stdout: &str) -> serde_json::Value {
-    let line = stdout.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or_else(|| panic!("peer printed no result:\n{stdout}"));
+    let line =
+        stdout.lines().rev().find(|l| l.trim_start().starts_with('{')).unwrap_or_else(|| panic!("peer printed no result:\n{stdout}"));
     serde_json::from_str(line).unwrap_or_else(|e| panic!("peer result is not JSON ({e}): {line}"))
 }
-
 
 /// A DDS participant of the test itself on `domain` (loopback only), as node `name` in `ns`.
 pub fn test_node(domain: u16, ns: &str, name: &str) -> lfgp_runtime::RosNode {

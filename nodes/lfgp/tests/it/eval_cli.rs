@@ -94,13 +94,20 @@ fn learner_checkpoints_of_both_methods_are_evaluated() {
     let lfgp = lfgp_dir.to_str().unwrap();
     let ambiguous = lfgp_eval(&[lfgp, "--episodes", "1", "--episode-steps", "5"]);
     assert!(!ambiguous.status.success());
-    assert!(text(&ambiguous.stderr).contains("--main-task is needed: 6 policy heads fit stack, unstack_stack, bring"), "{}", text(&ambiguous.stderr));
+    assert!(
+        text(&ambiguous.stderr).contains("--main-task is needed: 6 policy heads fit stack, unstack_stack, bring"),
+        "{}",
+        text(&ambiguous.stderr)
+    );
     let line = last_line(&lfgp_eval(&[lfgp, "--main-task", "bring", "--episodes", "1", "--episode-steps", "5", "--tasks", "bring,reach"]));
     assert!(line.starts_with("eval main_task=bring method=lfgp "), "{line}");
     assert_eq!((value(&line, "tasks"), value(&line, "episodes")), ("2", "2"));
 
     let dac_dir = dir.join("dac");
-    DacLearner::new(NetworkSizes { tasks: 1, ..sizes }, LearnerConfig::default(), 2, DType::F32, &Device::Cpu).unwrap().save(&dac_dir).unwrap();
+    DacLearner::new(NetworkSizes { tasks: 1, ..sizes }, LearnerConfig::default(), 2, DType::F32, &Device::Cpu)
+        .unwrap()
+        .save(&dac_dir)
+        .unwrap();
     let dac = dac_dir.to_str().unwrap();
     let line = last_line(&lfgp_eval(&[dac, "--main-task", "stack", "--episodes", "2", "--episode-steps", "5", "--threads", "1"]));
     assert!(line.starts_with("eval main_task=stack method=dac "), "{line}");

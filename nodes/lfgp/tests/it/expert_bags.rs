@@ -50,9 +50,26 @@ fn python_readers_decode_every_message_of_an_expert_bag_to_the_same_values() {
     let out = tmp.join("reach");
     // Split by duration (collection clock: 50 ms a step), LZ4 chunks: the flags reach the writer.
     let run = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "10", "--seed", "3", "--split-duration-s", "3", "--compression", "lz4", "--out", out.to_str().unwrap()])
-            .spawn()
-            .unwrap(),
+        lfgp(
+            0,
+            &[
+                "expert",
+                "--main-task",
+                "reach",
+                "--pairs-per-task",
+                "10",
+                "--seed",
+                "3",
+                "--split-duration-s",
+                "3",
+                "--compression",
+                "lz4",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        )
+        .spawn()
+        .unwrap(),
         Duration::from_secs(120),
         "lfgp expert",
     );
@@ -88,9 +105,26 @@ fn guided_play_over_dds_records_labelled_commands_and_intentions() {
     let sim = lfgp(domain, &["sim", "--ros-args", "-r", "__ns:=/live_1", "-p", "main_task:=reach", "--log-level", "warn"]).spawn().unwrap();
     let out = tmp.join("live");
     let run = wait_bounded(
-        lfgp(domain, &["expert", "--live", "--main-task", "reach", "--pairs-per-task", "5", "--seed", "6", "--out", out.to_str().unwrap(), "--ros-args", "-r", "__ns:=/live_1"])
-            .spawn()
-            .unwrap(),
+        lfgp(
+            domain,
+            &[
+                "expert",
+                "--live",
+                "--main-task",
+                "reach",
+                "--pairs-per-task",
+                "5",
+                "--seed",
+                "6",
+                "--out",
+                out.to_str().unwrap(),
+                "--ros-args",
+                "-r",
+                "__ns:=/live_1",
+            ],
+        )
+        .spawn()
+        .unwrap(),
         Duration::from_secs(150),
         "lfgp expert --live",
     );
@@ -123,7 +157,11 @@ fn guided_play_over_dds_records_labelled_commands_and_intentions() {
     assert!(commands > 0 && !intentions.is_empty());
     // The reader joins observations and commands over the wire ids: 4 regular + 1 final pair a task.
     let data = lfgp_bags::read_expert_buffers(&[&out]).unwrap();
-    assert_eq!(data.tasks.keys().map(String::as_str).collect::<Vec<_>>(), { let mut t = tasks.to_vec(); t.sort(); t });
+    assert_eq!(data.tasks.keys().map(String::as_str).collect::<Vec<_>>(), {
+        let mut t = tasks.to_vec();
+        t.sort();
+        t
+    });
     for (task, buffer) in &data.tasks {
         assert_eq!(buffer.len(), 5, "{task}");
     }
@@ -135,7 +173,24 @@ fn guided_play_over_dds_without_an_environment_fails_clearly() {
     let tmp = Scratch::new("expert-live-none");
     let out = tmp.join("none");
     let run = wait_bounded(
-        lfgp(147, &["expert", "--live", "--live-timeout-s", "2", "--main-task", "reach", "--out", out.to_str().unwrap(), "--ros-args", "-r", "__ns:=/nobody"]).spawn().unwrap(),
+        lfgp(
+            147,
+            &[
+                "expert",
+                "--live",
+                "--live-timeout-s",
+                "2",
+                "--main-task",
+                "reach",
+                "--out",
+                out.to_str().unwrap(),
+                "--ros-args",
+                "-r",
+                "__ns:=/nobody",
+            ],
+        )
+        .spawn()
+        .unwrap(),
         Duration::from_secs(60),
         "lfgp expert --live",
     );

@@ -10,7 +10,9 @@ fn scripted_collection_records_labelled_per_task_data() {
     let root = root_scratch.path().to_path_buf();
     let out = root.join("reach_data");
     let run = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "25", "--seed", "4", "--out", out.to_str().unwrap()]).spawn().unwrap(),
+        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "25", "--seed", "4", "--out", out.to_str().unwrap()])
+            .spawn()
+            .unwrap(),
         Duration::from_secs(120),
         "lfgp expert",
     );
@@ -32,7 +34,11 @@ fn scripted_collection_records_labelled_per_task_data() {
     assert!(check.status.success(), "{:?}", text(&check));
 
     // The collector never overwrites a bag.
-    let again = wait_bounded(lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "5", "--out", out.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(60), "lfgp expert");
+    let again = wait_bounded(
+        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "5", "--out", out.to_str().unwrap()]).spawn().unwrap(),
+        Duration::from_secs(60),
+        "lfgp expert",
+    );
     assert!(!again.status.success() && text(&again).1.contains("exists"), "{:?}", text(&again));
     std::fs::remove_dir_all(&root).ok();
 }
@@ -43,7 +49,24 @@ fn free_play_chains_intentions_without_resets() {
     let root = root_scratch.path().to_path_buf();
     let out = root.join("play");
     let run = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "lift", "--protocol", "free-play", "--pairs-per-task", "10", "--free-play-steps", "90", "--out", out.to_str().unwrap()]).spawn().unwrap(),
+        lfgp(
+            0,
+            &[
+                "expert",
+                "--main-task",
+                "lift",
+                "--protocol",
+                "free-play",
+                "--pairs-per-task",
+                "10",
+                "--free-play-steps",
+                "90",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        )
+        .spawn()
+        .unwrap(),
         Duration::from_secs(120),
         "lfgp expert",
     );

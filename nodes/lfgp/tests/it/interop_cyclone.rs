@@ -10,9 +10,24 @@ use std::time::{Duration, Instant};
 fn rust_observations_reach_cyclone_and_its_commands_come_back_exactly() {
     let domain = lfgp_test_support::domain();
     let responder = peer(domain, &["respond", "--count", "60", "--seconds", "40", "--scale", "0.5", "--task", "peer"]).spawn().unwrap();
-    let bench = lfgp(domain, &["bench", "dds", "--external-responder", "--verify-scale", "0.5", "--verify-task", "peer", "--round-trips", "50", "--warmup", "10"])
-        .spawn()
-        .unwrap();
+    let bench = lfgp(
+        domain,
+        &[
+            "bench",
+            "dds",
+            "--external-responder",
+            "--verify-scale",
+            "0.5",
+            "--verify-task",
+            "peer",
+            "--round-trips",
+            "50",
+            "--warmup",
+            "10",
+        ],
+    )
+    .spawn()
+    .unwrap();
     let bench_out = wait_bounded(bench, Duration::from_secs(60), "lfgp bench dds");
     let peer_out = wait_bounded(responder, Duration::from_secs(60), "cyclone responder");
     let (bout, berr) = text(&bench_out);
@@ -34,13 +49,42 @@ fn namespace_remap_params_file_and_overrides_take_effect_on_the_wire() {
     std::fs::write(&params, "/**:\n  ros__parameters:\n    task: lift\n    action_scale: 0.75\n").unwrap();
     let echo = lfgp(
         domain,
-        &["bench", "dds", "--serve", "--ros-args", "-r", "__ns:=/actor_1", "--params-file", params.to_str().unwrap(), "-p", "action_scale:=0.25", "-p", "source:=echo:test"],
+        &[
+            "bench",
+            "dds",
+            "--serve",
+            "--ros-args",
+            "-r",
+            "__ns:=/actor_1",
+            "--params-file",
+            params.to_str().unwrap(),
+            "-p",
+            "action_scale:=0.25",
+            "-p",
+            "source:=echo:test",
+        ],
     )
     .spawn()
     .unwrap();
     let initiator = peer(
         domain,
-        &["initiate", "--ns", "/actor_1", "--scale", "0.25", "--task", "lift", "--source", "echo:test", "--count", "20", "--seconds", "40", "--expect-log", "actor_1.dds_echo: /actor_1/dds_echo echoing /actor_1/observation"],
+        &[
+            "initiate",
+            "--ns",
+            "/actor_1",
+            "--scale",
+            "0.25",
+            "--task",
+            "lift",
+            "--source",
+            "echo:test",
+            "--count",
+            "20",
+            "--seconds",
+            "40",
+            "--expect-log",
+            "actor_1.dds_echo: /actor_1/dds_echo echoing /actor_1/observation",
+        ],
     )
     .spawn()
     .unwrap();
@@ -57,7 +101,9 @@ fn namespace_remap_params_file_and_overrides_take_effect_on_the_wire() {
 fn misspelt_type_names_and_mismatched_qos_do_not_match() {
     let domain = lfgp_test_support::domain();
     // Nobody answers, so the Rust node re-sends its observation every 100 ms until it gives up.
-    let bench = lfgp(domain, &["bench", "dds", "--external-responder", "--round-trips", "1", "--warmup", "0", "--timeout-ms", "9000"]).spawn().unwrap();
+    let bench = lfgp(domain, &["bench", "dds", "--external-responder", "--round-trips", "1", "--warmup", "0", "--timeout-ms", "9000"])
+        .spawn()
+        .unwrap();
     let checker = peer(domain, &["negative", "--count", "20", "--seconds", "8"]).spawn().unwrap();
     let peer_out = wait_bounded(checker, Duration::from_secs(40), "cyclone negative checker");
     let bench_out = wait_bounded(bench, Duration::from_secs(40), "lfgp bench dds");
@@ -76,13 +122,28 @@ fn misspelt_type_names_and_mismatched_qos_do_not_match() {
 fn a_wrong_parameter_value_stops_the_node_before_it_starts() {
     let domain = lfgp_test_support::domain();
     let start = Instant::now();
-    let out = wait_bounded(lfgp(domain, &["bench", "dds", "--serve", "--ros-args", "-p", "action_scale:=3"]).spawn().unwrap(), Duration::from_secs(20), "lfgp");
+    let out = wait_bounded(
+        lfgp(domain, &["bench", "dds", "--serve", "--ros-args", "-p", "action_scale:=3"]).spawn().unwrap(),
+        Duration::from_secs(20),
+        "lfgp",
+    );
     let (_, err) = text(&out);
     assert!(!out.status.success(), "{err}");
-    assert!(err.contains("parameter 'action_scale' = 3") && err.contains("out of range [0, 1]") && err.contains("-p action_scale:=3"), "{err}");
-    let out = wait_bounded(lfgp(domain, &["bench", "dds", "--serve", "--ros-args", "-p", "task:=[1, 2]"]).spawn().unwrap(), Duration::from_secs(20), "lfgp");
+    assert!(
+        err.contains("parameter 'action_scale' = 3") && err.contains("out of range [0, 1]") && err.contains("-p action_scale:=3"),
+        "{err}"
+    );
+    let out = wait_bounded(
+        lfgp(domain, &["bench", "dds", "--serve", "--ros-args", "-p", "task:=[1, 2]"]).spawn().unwrap(),
+        Duration::from_secs(20),
+        "lfgp",
+    );
     assert!(text(&out).1.contains("parameter 'task'"), "{}", text(&out).1);
-    let out = wait_bounded(lfgp(domain, &["bench", "dds", "--serve", "--ros-args", "--params-file", "/nonexistent/x.yaml"]).spawn().unwrap(), Duration::from_secs(20), "lfgp");
+    let out = wait_bounded(
+        lfgp(domain, &["bench", "dds", "--serve", "--ros-args", "--params-file", "/nonexistent/x.yaml"]).spawn().unwrap(),
+        Duration::from_secs(20),
+        "lfgp",
+    );
     assert!(text(&out).1.contains("/nonexistent/x.yaml") && text(&out).1.contains("cannot read"), "{}", text(&out).1);
     let out = wait_bounded(lfgp(300, &["bench", "dds", "--serve"]).spawn().unwrap(), Duration::from_secs(20), "lfgp");
     assert!(text(&out).1.contains("ROS_DOMAIN_ID=300"), "{}", text(&out).1);

@@ -6,8 +6,30 @@ use std::time::Duration;
 
 /// Overrides that shrink the quick start to seconds.
 const TINY: [&str; 24] = [
-    "-p", "total_env_steps:=400", "-p", "bc_updates:=0", "-p", "buffer_warmup:=100", "-p", "exploration_steps:=100", "-p", "eval_every_steps:=200", "-p", "eval_episodes:=1", "-p",
-    "eval_episode_steps:=20", "-p", "expert_pairs_per_task:=4", "-p", "expert_extra_final_pairs:=1", "-p", "hidden:=16", "-p", "disc_hidden:=16", "-p", "batch_size:=16",
+    "-p",
+    "total_env_steps:=400",
+    "-p",
+    "bc_updates:=0",
+    "-p",
+    "buffer_warmup:=100",
+    "-p",
+    "exploration_steps:=100",
+    "-p",
+    "eval_every_steps:=200",
+    "-p",
+    "eval_episodes:=1",
+    "-p",
+    "eval_episode_steps:=20",
+    "-p",
+    "expert_pairs_per_task:=4",
+    "-p",
+    "expert_extra_final_pairs:=1",
+    "-p",
+    "hidden:=16",
+    "-p",
+    "disc_hidden:=16",
+    "-p",
+    "batch_size:=16",
 ];
 
 #[test]

@@ -83,7 +83,27 @@ fn actor(domain: u16, ns: &str, sim_params: &[&str], seed: u32) -> (Child, Child
 fn policy(domain: u16, ns: &str, seed: u32) -> Child {
     let ns_arg = format!("__ns:={ns}");
     let seed_arg = format!("seed:={seed}");
-    lfgp(domain, &["policy", "--ros-args", "-r", &ns_arg, "-p", "main_task:=reach", "-p", "scheduler:=wrs", "-p", "hidden:=16", "-p", "exploration_steps:=100", "-p", &seed_arg]).spawn().unwrap()
+    lfgp(
+        domain,
+        &[
+            "policy",
+            "--ros-args",
+            "-r",
+            &ns_arg,
+            "-p",
+            "main_task:=reach",
+            "-p",
+            "scheduler:=wrs",
+            "-p",
+            "hidden:=16",
+            "-p",
+            "exploration_steps:=100",
+            "-p",
+            &seed_arg,
+        ],
+    )
+    .spawn()
+    .unwrap()
 }
 
 /// Waits for `child` with a limit, returning its exit status and stderr.
@@ -94,7 +114,11 @@ fn wait_stderr(child: Child, limit: Duration, what: &str) -> (bool, String) {
 
 /// The `transitions` list of the learner's final stats line, e.g. `[("/a1", 360)]`, and its gaps.
 fn final_stats(log: &str) -> (Vec<(String, u64)>, u64) {
-    let line = log.lines().rev().find(|l| l.contains("learner stopping: LearnerStats")).unwrap_or_else(|| panic!("no final stats in the learner's log:\n{log}"));
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains("learner stopping: LearnerStats"))
+        .unwrap_or_else(|| panic!("no final stats in the learner's log:\n{log}"));
     let list = &line[line.find("transitions: [").unwrap() + 14..];
     let list = &list[..list.find(']').unwrap()];
     let mut out = Vec::new();
@@ -115,10 +139,24 @@ fn a_short_run_exchanges_transitions_checkpoints_and_evaluations() {
     let out = scratch.join("run");
     let learner = lfgp(
         domain,
-        &learner_args("/lfgp", "[/a1]", &out, &["buffer_warmup:=100", "exploration_steps:=100", "total_env_steps:=500", "publish_every_updates:=100", "checkpoint_every_updates:=150", "eval_every_steps:=250", "eval_episodes:=1", "eval_episode_steps:=30"])
-            .iter()
-            .map(String::as_str)
-            .collect::<Vec<_>>(),
+        &learner_args(
+            "/lfgp",
+            "[/a1]",
+            &out,
+            &[
+                "buffer_warmup:=100",
+                "exploration_steps:=100",
+                "total_env_steps:=500",
+                "publish_every_updates:=100",
+                "checkpoint_every_updates:=150",
+                "eval_every_steps:=250",
+                "eval_episodes:=1",
+                "eval_episode_steps:=30",
+            ],
+        )
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>(),
     )
     .spawn()
     .unwrap();
@@ -193,7 +231,15 @@ fn a_short_run_exchanges_transitions_checkpoints_and_evaluations() {
     // Files: CSV rows (2 evaluations × 5 tasks), curves, table, run checkpoint, actor.
     let csv = std::fs::read_to_string(out.join("eval.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 10, "{csv}");
-    for f in ["learning_curves.png", "eval_table.md", "actor.safetensors", "checkpoint/trainer.json", "checkpoint/replay.bin", "checkpoint/learner/tensors.safetensors", "expert_bag/metadata.yaml"] {
+    for f in [
+        "learning_curves.png",
+        "eval_table.md",
+        "actor.safetensors",
+        "checkpoint/trainer.json",
+        "checkpoint/replay.bin",
+        "checkpoint/learner/tensors.safetensors",
+        "expert_bag/metadata.yaml",
+    ] {
         assert!(out.join(f).is_file(), "{f} is missing");
     }
     let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("checkpoint/trainer.json")).unwrap()).unwrap();
@@ -208,7 +254,15 @@ fn two_actors_feed_one_learner_without_losing_a_transition() {
     // No updates (warm-up beyond the run): this test is about the data path.
     let learner = lfgp(
         domain,
-        &learner_args("/lfgp", "[/a1,/a2]", &out, &["buffer_warmup:=100000", "total_env_steps:=100000", "eval_episodes:=0", "checkpoint_every_updates:=0"]).iter().map(String::as_str).collect::<Vec<_>>(),
+        &learner_args(
+            "/lfgp",
+            "[/a1,/a2]",
+            &out,
+            &["buffer_warmup:=100000", "total_env_steps:=100000", "eval_episodes:=0", "checkpoint_every_updates:=0"],
+        )
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>(),
     )
     .spawn()
     .unwrap();
@@ -239,17 +293,35 @@ fn a_killed_learner_resumes_and_a_restarted_simulator_is_picked_up() {
     let domain = lfgp_test_support::domain();
     let scratch = Scratch::new("learner-restart");
     let out = scratch.join("run");
-    let args = learner_args("/lfgp", "[/a1]", &out, &["buffer_warmup:=50", "exploration_steps:=50", "total_env_steps:=100000", "checkpoint_every_updates:=50", "eval_episodes:=0", "publish_every_updates:=50"]);
+    let args = learner_args(
+        "/lfgp",
+        "[/a1]",
+        &out,
+        &[
+            "buffer_warmup:=50",
+            "exploration_steps:=50",
+            "total_env_steps:=100000",
+            "checkpoint_every_updates:=50",
+            "eval_episodes:=0",
+            "publish_every_updates:=50",
+        ],
+    );
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let mut first = lfgp(domain, &args).spawn().unwrap();
     wait_until_learning(domain, "/a1", &mut first);
     let (sim1, policy) = actor(domain, "/a1", &["seed:=5"], 6);
     let state_file = out.join("checkpoint/trainer.json");
-    let read_steps = || -> Option<u64> { serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&state_file).ok()?).ok()?["env_steps"].as_u64() };
+    let read_steps = || -> Option<u64> {
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&state_file).ok()?).ok()?["env_steps"].as_u64()
+    };
     let wait_steps = |at_least: u64, what: &str| {
         let start = Instant::now();
         while read_steps().is_none_or(|s| s < at_least) {
-            assert!(start.elapsed() < Duration::from_secs(240), "{what}: no checkpoint at {at_least} env steps within 240 s (last {:?})", read_steps());
+            assert!(
+                start.elapsed() < Duration::from_secs(240),
+                "{what}: no checkpoint at {at_least} env steps within 240 s (last {:?})",
+                read_steps()
+            );
             std::thread::sleep(Duration::from_millis(200));
         }
     };

@@ -2,9 +2,9 @@
 //! One test binary for the crate (each module was its own binary before): the build links
 //! the crate and its dependencies once.
 
-mod common;
 mod bag_cli;
 mod bag_play_record;
+mod common;
 mod eval_cli;
 mod expert_bags;
 mod expert_cli;

@@ -30,7 +30,8 @@ async fn watch(sim: &mut std::process::Child, checkpoint: Vec<u8>) -> Seen {
     let commands = node.subscription::<Command>("command", qos::control_stream()).unwrap();
     let intentions = node.subscription::<Intention>("intention", qos::intention()).unwrap();
     let checkpoints = node.publisher::<PolicyCheckpoint>("policy_checkpoint", qos::policy_checkpoint()).unwrap();
-    let (mut obs_s, mut cmd_s, mut int_s) = (Box::pin(observations.async_stream()), Box::pin(commands.async_stream()), Box::pin(intentions.async_stream()));
+    let (mut obs_s, mut cmd_s, mut int_s) =
+        (Box::pin(observations.async_stream()), Box::pin(commands.async_stream()), Box::pin(intentions.async_stream()));
     let mut seen = Seen::default();
     let mut sent = false;
     let start = Instant::now();
@@ -69,12 +70,29 @@ async fn watch(sim: &mut std::process::Child, checkpoint: Vec<u8>) -> Seen {
 #[test]
 fn policy_answers_every_step_announces_intentions_and_swaps_weights_between_episodes() {
     let hidden = HIDDEN.to_string();
-    let policy = lfgp(*DOMAIN, &["policy", "--ros-args", "-r", &format!("__ns:={NS}"), "-p", "mode:=eval", "-p", "scheduler:=wrs", "-p", &format!("hidden:={hidden}"), "-p", "seed:=5"])
-        .spawn()
-        .unwrap();
+    let policy = lfgp(
+        *DOMAIN,
+        &[
+            "policy",
+            "--ros-args",
+            "-r",
+            &format!("__ns:={NS}"),
+            "-p",
+            "mode:=eval",
+            "-p",
+            "scheduler:=wrs",
+            "-p",
+            &format!("hidden:={hidden}"),
+            "-p",
+            "seed:=5",
+        ],
+    )
+    .spawn()
+    .unwrap();
     // The policy and this watcher discover each other before the first observation goes out.
     std::thread::sleep(Duration::from_secs(2));
-    let mut sim = lfgp(*DOMAIN, &["sim", "--ros-args", "-r", &format!("__ns:={NS}"), "-p", "max_episodes:=2", "-p", "seed:=3"]).spawn().unwrap();
+    let mut sim =
+        lfgp(*DOMAIN, &["sim", "--ros-args", "-r", &format!("__ns:={NS}"), "-p", "max_episodes:=2", "-p", "seed:=3"]).spawn().unwrap();
     let new_actor = PolicyActor::random(6, HIDDEN, 99).unwrap();
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     let seen = runtime.block_on(watch(&mut sim, new_actor.to_safetensors().unwrap()));
@@ -87,8 +105,12 @@ fn policy_answers_every_step_announces_intentions_and_swaps_weights_between_epis
     assert!(first0 < 20, "the watcher missed the first {first0} commands of episode 0");
     for (episode, from) in [(0u64, first0), (1, 0)] {
         for step in from..EPISODE_STEPS {
-            let answers = seen.commands.get(&(episode, step)).unwrap_or_else(|| panic!("no command for episode {episode} step {step}\n{policy_err}"));
-            assert!(answers.iter().all(|c| c.action == answers[0].action && c.task == answers[0].task), "different answers for one id: {answers:?}");
+            let answers =
+                seen.commands.get(&(episode, step)).unwrap_or_else(|| panic!("no command for episode {episode} step {step}\n{policy_err}"));
+            assert!(
+                answers.iter().all(|c| c.action == answers[0].action && c.task == answers[0].task),
+                "different answers for one id: {answers:?}"
+            );
             assert_eq!(answers[0].source, "policy");
         }
     }
@@ -128,7 +150,11 @@ fn policy_answers_every_step_announces_intentions_and_swaps_weights_between_epis
             let cmd = &seen.commands[&(episode, step)][0];
             let index = by_step[&(episode, step - step % 45)].index as usize;
             let expected = actor.mean_action(&obs.state, index).unwrap();
-            assert!(cmd.action.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-5), "episode {episode} step {step}: {:?} vs {expected:?}", cmd.action);
+            assert!(
+                cmd.action.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-5),
+                "episode {episode} step {step}: {:?} vs {expected:?}",
+                cmd.action
+            );
         }
     }
     assert!(policy_err.contains("rejected policy checkpoint version 6"), "{policy_err}");
@@ -138,7 +164,9 @@ fn policy_answers_every_step_announces_intentions_and_swaps_weights_between_epis
 #[test]
 fn policy_refuses_a_bad_checkpoint_file() {
     let out = wait_bounded(
-        lfgp(*DOMAIN, &["policy", "--ros-args", "-r", "__ns:=/policy_bad", "-p", "checkpoint_file:=/nonexistent/actor.safetensors"]).spawn().unwrap(),
+        lfgp(*DOMAIN, &["policy", "--ros-args", "-r", "__ns:=/policy_bad", "-p", "checkpoint_file:=/nonexistent/actor.safetensors"])
+            .spawn()
+            .unwrap(),
         Duration::from_secs(60),
         "policy",
     );

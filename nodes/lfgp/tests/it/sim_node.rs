@@ -15,12 +15,19 @@ fn spawn_sim(domain: u16, extra: &[&str]) -> std::process::Child {
 fn driver_check_passes_against_the_lockstep_simulator() {
     let domain = lfgp_test_support::domain();
     let sim = spawn_sim(domain, &["-p", "seed:=3"]);
-    let check = wait_bounded(lfgp(domain, &["driver-check", "--timeout-s", "20"]).spawn().unwrap(), Duration::from_secs(60), "driver-check");
+    let check =
+        wait_bounded(lfgp(domain, &["driver-check", "--timeout-s", "20"]).spawn().unwrap(), Duration::from_secs(60), "driver-check");
     let (sim_out, sim_err) = terminate(sim);
     let (out, err) = text(&check);
     assert!(check.status.success(), "driver-check failed:\n{out}\n{err}\nsim:\n{sim_out}\n{sim_err}");
     assert!(out.contains("driver-check ok=true"), "{out}");
-    for needed in ["[ ok ] lockstep", "[ ok ] commands: 40 of 40", "[ ok ] reset: ok=true", "[ ok ] reset rejects a bad variant", "[ ok ] robot_description"] {
+    for needed in [
+        "[ ok ] lockstep",
+        "[ ok ] commands: 40 of 40",
+        "[ ok ] reset: ok=true",
+        "[ ok ] reset rejects a bad variant",
+        "[ ok ] robot_description",
+    ] {
         assert!(err.contains(needed), "missing '{needed}' in:\n{err}");
     }
     assert!(sim_err.contains("steps: 40"), "the simulator stepped once per command: {sim_err}");
@@ -30,7 +37,11 @@ fn driver_check_passes_against_the_lockstep_simulator() {
 fn driver_check_passes_against_a_real_time_simulator_in_a_namespace() {
     let domain = lfgp_test_support::domain();
     let sim = spawn_sim(domain, &["-r", "__ns:=/actor_2", "-p", "mode:=realtime", "-p", "rate_hz:=20.0"]);
-    let check = wait_bounded(lfgp(domain, &["driver-check", "--ros-args", "-r", "__ns:=/actor_2"]).spawn().unwrap(), Duration::from_secs(60), "driver-check");
+    let check = wait_bounded(
+        lfgp(domain, &["driver-check", "--ros-args", "-r", "__ns:=/actor_2"]).spawn().unwrap(),
+        Duration::from_secs(60),
+        "driver-check",
+    );
     let (_, sim_err) = terminate(sim);
     let (out, err) = text(&check);
     assert!(check.status.success(), "{out}\n{err}\nsim:\n{sim_err}");
@@ -40,7 +51,11 @@ fn driver_check_passes_against_a_real_time_simulator_in_a_namespace() {
 
 #[test]
 fn driver_check_fails_clearly_without_an_environment() {
-    let out = wait_bounded(lfgp(lfgp_test_support::domain(), &["driver-check", "--timeout-s", "2"]).spawn().unwrap(), Duration::from_secs(30), "driver-check");
+    let out = wait_bounded(
+        lfgp(lfgp_test_support::domain(), &["driver-check", "--timeout-s", "2"]).spawn().unwrap(),
+        Duration::from_secs(30),
+        "driver-check",
+    );
     let (stdout, stderr) = text(&out);
     assert!(!out.status.success());
     assert!(stdout.contains("driver-check ok=false") && stderr.contains("no observation"), "{stdout}\n{stderr}");
@@ -70,7 +85,11 @@ fn fuzzed_commands_never_crash_the_simulator_and_are_never_applied_blindly() {
 
 #[test]
 fn wrong_simulator_parameters_stop_it_with_a_clear_message() {
-    for (param, needle) in [("mode:=fast", "parameter 'mode' = fast"), ("rate_hz:=0.0", "parameter 'rate_hz' = 0.0"), ("variant:=upside_down", "'unstack_stack'")] {
+    for (param, needle) in [
+        ("mode:=fast", "parameter 'mode' = fast"),
+        ("rate_hz:=0.0", "parameter 'rate_hz' = 0.0"),
+        ("variant:=upside_down", "'unstack_stack'"),
+    ] {
         let out = wait_bounded(lfgp(75, &["sim", "--ros-args", "-p", param]).spawn().unwrap(), Duration::from_secs(20), "lfgp sim");
         let (_, err) = text(&out);
         assert!(!out.status.success() && err.contains(needle), "{param}: {err}");
@@ -82,7 +101,11 @@ fn render_draws_an_episode() {
     let dir_scratch = lfgp_test_support::scratch("render");
     let dir = dir_scratch.path().to_path_buf();
     let png = dir.join("episode.png");
-    let out = wait_bounded(lfgp(lfgp_test_support::domain(), &["sim", "render", "--seed", "3", "--out", png.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(60), "render");
+    let out = wait_bounded(
+        lfgp(lfgp_test_support::domain(), &["sim", "render", "--seed", "3", "--out", png.to_str().unwrap()]).spawn().unwrap(),
+        Duration::from_secs(60),
+        "render",
+    );
     let (_, err) = text(&out);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("stack success"), "the scripted stack succeeds and says so: {err}");
@@ -97,7 +120,11 @@ fn demo_drives_the_simulator_over_dds_to_a_stack() {
     let dir_scratch = lfgp_test_support::scratch("demo");
     let dir = dir_scratch.path().to_path_buf();
     let png = dir.join("demo.png");
-    let out = wait_bounded(lfgp(lfgp_test_support::domain(), &["demo", "--seed", "3", "--out", png.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(180), "demo");
+    let out = wait_bounded(
+        lfgp(lfgp_test_support::domain(), &["demo", "--seed", "3", "--out", png.to_str().unwrap()]).spawn().unwrap(),
+        Duration::from_secs(180),
+        "demo",
+    );
     let (stdout, stderr) = text(&out);
     assert!(out.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("demo steps=360 stack_success=true"), "{stdout}");

@@ -131,7 +131,9 @@ fn solve_close_gripper(tmux: &Tmux, rc_file: &Path, err_file: &Path) -> Seen {
             seen.last_screen = screen;
             return seen;
         }
-        if let (Some(tool), Some(blue), Some(green)) = (position(&screen, "tool  "), position(&screen, "blue  "), position(&screen, "green ")) {
+        if let (Some(tool), Some(blue), Some(green)) =
+            (position(&screen, "tool  "), position(&screen, "blue  "), position(&screen, "green "))
+        {
             let mut keys = String::new();
             if screen.contains("gripper: open") {
                 keys.push('c');
@@ -169,14 +171,20 @@ fn assert_teleop_bag(bag: &Path, namespace: &str, seen: &Seen) {
     assert_eq!(custom.get("main_task").map(String::as_str), Some("stack"));
     assert_eq!(custom.get("tasks").map(String::as_str), Some("close_gripper"));
     let topic = |name: &str| format!("{namespace}/{name}");
-    let commands: Vec<CommandMsg> = reader.messages_on(&[topic("command").as_str()]).unwrap().map(|m| m.unwrap().decode().unwrap()).collect();
+    let commands: Vec<CommandMsg> =
+        reader.messages_on(&[topic("command").as_str()]).unwrap().map(|m| m.unwrap().decode().unwrap()).collect();
     assert!(!commands.is_empty(), "no commands recorded");
     assert!(commands.iter().all(|c| c.task == "close_gripper"), "every command carries the close_gripper label");
-    assert!(commands.iter().all(|c| c.source.starts_with("teleop:keyboard")), "sources: {:?}", commands.iter().map(|c| &c.source).collect::<Vec<_>>());
+    assert!(
+        commands.iter().all(|c| c.source.starts_with("teleop:keyboard")),
+        "sources: {:?}",
+        commands.iter().map(|c| &c.source).collect::<Vec<_>>()
+    );
     assert!(commands.iter().any(|c| c.source == "teleop:keyboard"), "the prompted task's own steps are the keyboard's");
     assert!(commands.iter().any(|c| c.action[3] > 0.0), "the gripper key was recorded");
     assert!(commands.iter().any(|c| c.action[..3].iter().any(|a| *a != 0.0)), "motion keys were recorded");
-    let intentions: Vec<Intention> = reader.messages_on(&[topic("intention").as_str()]).unwrap().map(|m| m.unwrap().decode().unwrap()).collect();
+    let intentions: Vec<Intention> =
+        reader.messages_on(&[topic("intention").as_str()]).unwrap().map(|m| m.unwrap().decode().unwrap()).collect();
     assert!(intentions.iter().any(|i| i.task == "close_gripper"), "the intention was announced");
 
     let data = lfgp_bags::read_expert_buffers(&[bag]).unwrap();
@@ -287,5 +295,9 @@ fn teleop_without_a_terminal_fails_clearly() {
     assert!(!bag.exists(), "no bag is created when teleop cannot start");
     let out = Command::new(env!("CARGO_BIN_EXE_lfgp")).args(["expert", "--tasks", "reach", "--out"]).arg(&bag).output().unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--tasks applies to keyboard teleop"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--tasks applies to keyboard teleop"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
