@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The suite's test command: installs what the tests need, builds, and runs every test.
+# The suite's test command: installs what the tests need, checks format and lints, checks that
+# the core libraries know nothing of ROS, builds, and runs every test.
 #   - a Python venv (.venv) with the independent peers: Cyclone DDS (wire interop);
 #   - the whole Cargo workspace, tests built with optimised dependencies (see Cargo.toml).
 #   - tmux for the keyboard teleop test's pseudo-terminal (apt-get, only when missing).
@@ -22,6 +23,10 @@ if ! command -v tmux >/dev/null 2>&1; then
     $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends tmux >/dev/null
 fi
 tmux -V
+
+echo "== format and lint =="
+cargo fmt --all --check
+cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "== core libraries without ROS =="
 bash tests/ros-free-cores.sh

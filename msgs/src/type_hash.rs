@@ -62,9 +62,9 @@ fn collect_referenced(spec: &MessageSpec, into: &mut BTreeMap<String, &'static M
     for field in &spec.fields {
         if let BaseType::Nested { package, name } = &field.ty.base {
             let full = format!("{package}/msg/{name}");
-            if !into.contains_key(&full) {
-                let nested = registry::spec(&full)?;
-                into.insert(full, nested);
+            if let std::collections::btree_map::Entry::Vacant(slot) = into.entry(full) {
+                let nested = registry::spec(slot.key())?;
+                slot.insert(nested);
                 collect_referenced(nested, into)?;
             }
         }

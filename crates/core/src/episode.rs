@@ -17,5 +17,5 @@ pub const DECISIONS_PER_EPISODE: u32 = EPISODE_STEPS.div_ceil(SCHEDULER_PERIOD);
 
 /// Whether `step` of an episode starts a new intention.
 pub fn is_decision_step(step: u32) -> bool {
-    step % SCHEDULER_PERIOD == 0
+    step.is_multiple_of(SCHEDULER_PERIOD)
 }

@@ -219,7 +219,7 @@ impl<N: ActorCritic> BcLearner<N> {
         while self.updates < self.config.total_updates {
             loss = self.update(experts, rng)?;
             on_update(self.updates, loss);
-            evaluated = self.config.eval_every > 0 && self.updates % self.config.eval_every == 0;
+            evaluated = self.config.eval_every > 0 && self.updates.is_multiple_of(self.config.eval_every);
             if evaluated {
                 on_eval(self.updates, &self.net)?;
             }

@@ -468,7 +468,7 @@ impl Discriminator {
             let gap = norm.to_f64() - 1.0;
             penalty += gap * gap;
             let scale = if norm > T::zero() { T::from_f64(2.0 * lambda / rows_gp as f64) * (norm - T::one()) / norm } else { T::zero() };
-            row.iter_mut().for_each(|v| *v = *v * scale);
+            row.iter_mut().for_each(|v| *v *= scale);
         }
         let gradient_penalty = lambda * penalty / rows_gp as f64;
 
@@ -490,7 +490,7 @@ impl Discriminator {
                 for (drow, hrow) in dbar.chunks_exact_mut(dk_dim).zip(hk.chunks_exact(dk_dim)) {
                     for (((dv, &hv), &cv), cb) in drow.iter_mut().zip(hrow).zip(&c).zip(c_bar.iter_mut()) {
                         *cb += *dv * (T::one() - hv * hv);
-                        *dv = *dv * cv;
+                        *dv *= cv;
                     }
                 }
                 g_bufs[k] = dbar;
@@ -498,7 +498,7 @@ impl Discriminator {
                 // ḡ_k = d̄_k ⊙ s_k (into d̄'s place), s̄_k = d̄_k ⊙ g_k (into g_k's place).
                 for ((dv, &hv), gv) in dbar.iter_mut().zip(hk).zip(g_bufs[k].iter_mut()) {
                     *gv = *dv * *gv;
-                    *dv = *dv * (T::one() - hv * hv);
+                    *dv *= T::one() - hv * hv;
                 }
                 gbar = dbar;
             }
@@ -520,7 +520,7 @@ impl Discriminator {
             let split = rows_bce * dk_dim;
             let (bce_part, gp_part) = hbar.split_at_mut(split);
             for (zv, &hv) in bce_part.iter_mut().zip(&h[k][..split]) {
-                *zv = *zv * (T::one() - hv * hv);
+                *zv *= T::one() - hv * hv;
             }
             let direct = &g_bufs[k];
             if k == hidden_layers {
@@ -674,6 +674,6 @@ mod tests {
         let step = disc.loss_and_grads(&x, &[x.clone(), x.clone(), x.clone()], &Tensor::full(0.5f64, (3, 2), &dev).unwrap(), 10.0).unwrap();
         assert_eq!(step.gradient_penalty, 10.0);
         assert!(step.grads.iter().all(|(_, g)| flat(g).iter().all(|v| v.is_finite())));
-        assert!(disc.loss_and_grads(&x, &[x.clone()], &Tensor::full(0.5f64, (3, 2), &dev).unwrap(), 10.0).is_err());
+        assert!(disc.loss_and_grads(&x, std::slice::from_ref(&x), &Tensor::full(0.5f64, (3, 2), &dev).unwrap(), 10.0).is_err());
     }
 }

@@ -109,7 +109,7 @@ struct RowStore<const W: usize> {
 impl<const W: usize> RowStore<W> {
     fn push(&mut self, row: &[f32]) {
         debug_assert_eq!(row.len(), W);
-        if self.rows % BLOCK_ROWS == 0 && self.rows / BLOCK_ROWS == self.blocks.len() {
+        if self.rows.is_multiple_of(BLOCK_ROWS) && self.rows / BLOCK_ROWS == self.blocks.len() {
             let capacity = if self.blocks.is_empty() { 0 } else { BLOCK_ROWS * W };
             self.blocks.push(Vec::with_capacity(capacity));
         }

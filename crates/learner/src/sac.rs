@@ -67,7 +67,7 @@ impl SacBatch {
     /// Uploads row-major host arrays of `rows` rows.
     pub fn from_host(obs: &[f32], action: &[f32], next_obs: &[f32], rows: usize, dtype: DType, device: &Device) -> Result<Self> {
         let width = |len: usize, what: &str| -> Result<usize> {
-            if rows == 0 || len % rows != 0 {
+            if rows == 0 || !len.is_multiple_of(rows) {
                 return Err(LearnerError::Batch(format!("{what} has {len} values, not a multiple of {rows} rows")));
             }
             Ok(len / rows)
@@ -120,7 +120,11 @@ pub struct SacMetrics {
 impl SacState {
     /// Temperatures at `initial_alpha` and fresh optimizers for `model`'s groups.
     pub fn new<M: ActorCritic>(model: &M, config: SacConfig, dtype: DType, device: &Device) -> Result<Self> {
-        if !(config.initial_alpha > 0.0) || !(0.0..=1.0).contains(&config.tau) || !(0.0..=1.0).contains(&config.gamma) {
+        if config.initial_alpha.is_nan()
+            || config.initial_alpha <= 0.0
+            || !(0.0..=1.0).contains(&config.tau)
+            || !(0.0..=1.0).contains(&config.gamma)
+        {
             return Err(LearnerError::Config(format!("need α > 0, τ and γ in [0, 1], got {config:?}")));
         }
         let t = model.tasks();

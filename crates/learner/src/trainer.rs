@@ -190,11 +190,12 @@ impl OnlineTrainer {
         if config.main_index >= tasks {
             return Err(LearnerError::Config(format!("main task index {} is outside the {tasks} task(s)", config.main_index)));
         }
-        if config.batch_size == 0
-            || !(config.updates_per_step >= 0.0 && config.updates_per_step.is_finite())
-            || !(0.0..=1.0).contains(&config.final_proportion)
-            || !(0.0..=1.0).contains(&config.expert_rate)
-        {
+        let valid = config.batch_size > 0
+            && config.updates_per_step >= 0.0
+            && config.updates_per_step.is_finite()
+            && (0.0..=1.0).contains(&config.final_proportion)
+            && (0.0..=1.0).contains(&config.expert_rate);
+        if !valid {
             return Err(LearnerError::Config(format!(
                 "batch_size > 0, a finite updates_per_step ≥ 0, and final_proportion and expert_rate in [0, 1] are needed, got {config:?}"
             )));

@@ -264,7 +264,7 @@ mod tests {
         assert_eq!(pis.len(), 2);
         assert_eq!(pis[0].mean.dims(), &[4, 2]);
         let a = Tensor::zeros((4, 2), DType::F64, &Device::Cpu)?;
-        let (q1, q2) = net.q_values(&f, &[a.clone()], Weights::Online)?;
+        let (q1, q2) = net.q_values(&f, std::slice::from_ref(&a), Weights::Online)?;
         let (t1, _) = net.q_values(&net.features(&obs, Weights::Target)?, &[a.clone(), a], Weights::Target)?;
         assert_eq!(q1.len(), 2);
         assert_eq!(q2[1].dims(), &[4]);

@@ -625,8 +625,8 @@ impl CustomOp2 for HostMatmulOp {
 /// the low mantissa bits.
 const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
 /// ln 2 split so that `k · LN2_HI` is exact for the small `k` used here.
-const LN2_HI: f64 = 6.931_471_803_691_238_164_9e-1;
-const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
+const LN2_HI: f64 = 6.931_471_803_691_238e-1;
+const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
 /// Below this |x| the odd Taylor polynomial is used: `(e^{2x} − 1)` would lose relative
 /// accuracy there, and the polynomial's first omitted term (62/2835 x⁹) is far below 1e-20.
 const TANH_TAYLOR_BELOW: f64 = 0.004;
@@ -971,7 +971,7 @@ mod tests {
         // Shape errors are errors.
         assert!(host_matmul(&mut out2, false, HostMat::new(&a, 3, 5)?, HostMat::new(&a, 3, 5)?).is_err());
         assert!(HostMat::new(&a, 4, 5).is_err());
-        assert!(host_matmul(&mut vec![0.0; 2], false, HostMat::new(&a, 3, 5)?, HostMat::new(&b, 5, 4)?).is_err());
+        assert!(host_matmul(&mut [0.0; 2], false, HostMat::new(&a, 3, 5)?, HostMat::new(&b, 5, 4)?).is_err());
         Ok(())
     }
 

@@ -10,6 +10,9 @@ use std::ops::Range;
 
 pub use lfgp_core::observation::*;
 
+/// One block's position, orientation, linear and angular velocity.
+pub type BlockState = (Vector3<f64>, UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>);
+
 /// Everything an observation is made of, before encoding.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObservationParts {
@@ -22,7 +25,7 @@ pub struct ObservationParts {
     /// Finger readings at t−2 and t−1.
     pub finger_history: [[f32; 2]; 2],
     /// Per block (blue, green): position, orientation, linear and angular velocity.
-    pub blocks: [(Vector3<f64>, UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>); 2],
+    pub blocks: [BlockState; 2],
     /// Zone positions (blue, green).
     pub zones: [Vector3<f64>; 2],
     /// Wrist force on the gripper (N), sensor frame.

@@ -228,7 +228,7 @@ impl SimWorld {
                 // The hand is rigidly attached to link 7: one body carries both.
                 let hand = &model.links[link::HAND];
                 let hand_com = model.link7_to_hand * nalgebra::Point3::from(hand.com);
-                mprops = mprops + MassProperties::new(to_vec(&hand_com.coords), hand.mass as Real, to_vec(&hand.inertia));
+                mprops += MassProperties::new(to_vec(&hand_com.coords), hand.mass as Real, to_vec(&hand.inertia));
             }
             let body =
                 world.insert_body(RigidBodyBuilder::dynamic().gravity_scale(0.0).can_sleep(false).additional_mass_properties(mprops));
@@ -376,7 +376,7 @@ impl SimWorld {
         let finger_links = self.finger_links;
         let mb = self.multibody_mut();
         let ndofs = mb.ndofs();
-        let mut disp = vec![0.0 as Real; ndofs];
+        let mut disp = vec![0.0_f32; ndofs];
         for (i, id) in arm_links.iter().enumerate() {
             let link = mb.link(*id).expect("arm link");
             disp[link.assembly_id()] = q[i] as Real - link.joint().coords()[3];

@@ -8,7 +8,7 @@ use lfgp_msgs::std_msgs::msg::{Header, String as StringMsg};
 use lfgp_msgs::{RosMessage, cdr, schema};
 
 fn cdr_string(out: &mut Vec<u8>, s: &str) {
-    while (out.len() - 4) % 4 != 0 {
+    while !(out.len() - 4).is_multiple_of(4) {
         out.push(0);
     }
     out.extend_from_slice(&(s.len() as u32 + 1).to_le_bytes());
@@ -17,7 +17,7 @@ fn cdr_string(out: &mut Vec<u8>, s: &str) {
 }
 
 fn align(out: &mut Vec<u8>, n: usize) {
-    while (out.len() - 4) % n != 0 {
+    while !(out.len() - 4).is_multiple_of(n) {
         out.push(0);
     }
 }

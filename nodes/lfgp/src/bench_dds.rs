@@ -201,10 +201,10 @@ async fn initiate(args: DdsArgs, ros_args: RosArgs) -> Result<ExitCode> {
             if cmd.action != expected {
                 bail!("command {k} has action {:?}, expected {expected:?}", cmd.action);
             }
-            if let Some(task) = &args.verify_task {
-                if &cmd.task != task {
-                    bail!("command {k} has task '{}', expected '{task}'", cmd.task);
-                }
+            if let Some(task) = &args.verify_task
+                && &cmd.task != task
+            {
+                bail!("command {k} has task '{}', expected '{task}'", cmd.task);
             }
         }
         if k >= args.warmup {

@@ -9,6 +9,7 @@
 //! - `mode: processes`: `actors` simulator + policy node pairs (namespaces `/actor_1`, …) and one
 //!   learner node as separate processes talking over DDS, as they would across machines; each
 //!   actor's two processes share one CPU (`pin_actors`, see `lfgp_runtime::affinity`).
+//!
 //! Expert data come from `expert_bags`, or are collected first with the scripted experts.
 //! Results (eval.csv, learning curves, table, checkpoints, actor) go to `out_dir`.
 

@@ -229,12 +229,12 @@ impl PolicyNode {
     /// The intention to announce (at a decision) and the command for `obs`, or `None` for an
     /// observation that needs no answer.
     fn answer(&mut self, obs: &Observation, node: &RosNode) -> Result<Option<(Option<Intention>, Command)>> {
-        if let Some(last) = &self.last {
-            if last.id == obs.id {
-                // A re-publication: our command may not have reached the simulator yet.
-                self.stats.resent += 1;
-                return Ok(Some((None, last.clone())));
-            }
+        if let Some(last) = &self.last
+            && last.id == obs.id
+        {
+            // A re-publication: our command may not have reached the simulator yet.
+            self.stats.resent += 1;
+            return Ok(Some((None, last.clone())));
         }
         if obs.truncated {
             return Ok(None); // the episode's last observation: nothing steps from it

@@ -236,10 +236,11 @@ impl ParamSpec {
                 return Err(format!("out of range [{lo}, {hi}]"));
             }
         }
-        if let ParamValue::String(s) = value {
-            if !self.choices.is_empty() && !self.choices.contains(s) {
-                return Err(format!("not one of {}", self.choices.join(", ")));
-            }
+        if let ParamValue::String(s) = value
+            && !self.choices.is_empty()
+            && !self.choices.contains(s)
+        {
+            return Err(format!("not one of {}", self.choices.join(", ")));
         }
         Ok(())
     }

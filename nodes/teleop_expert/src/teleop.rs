@@ -170,6 +170,10 @@ pub fn warmup(main: Task, drawn: Task, first: Task) -> Option<Warmup> {
     }
 }
 
+/// A prompted task with its (regular, extra final) pairs kept and their (regular, extra final)
+/// targets.
+pub type TaskPairs = (Task, (usize, usize), (usize, usize));
+
 /// Everything the screen shows; shared by the environment wrapper, the demonstrator and the
 /// session loop.
 #[derive(Clone, Debug)]
@@ -205,7 +209,7 @@ pub struct Board {
     /// Kept episodes.
     pub kept_episodes: u64,
     /// Per prompted task: regular and extra final pairs kept, and their targets.
-    pub kept: Vec<(Task, (usize, usize), (usize, usize))>,
+    pub kept: Vec<TaskPairs>,
 }
 
 impl Board {

@@ -14,7 +14,7 @@ fn expert_buffer(task: usize, n: usize, rng: &mut ChaCha8Rng) -> ExpertBuffer {
             obs = (0..OBS_DIM).map(|_| rng.random_range(-1.0..1.0)).collect();
         }
         let next: Vec<f32> = obs.iter().map(|x| (x + rng.random_range(-0.1f32..0.1)).clamp(-1.0, 1.0)).collect();
-        let sign = if task % 2 == 0 { 1.0 } else { -1.0 };
+        let sign = if task.is_multiple_of(2) { 1.0 } else { -1.0 };
         let action = [(sign * 0.8 * obs[0]).tanh(), (0.5 * obs[1] - 0.3 * obs[2]).tanh(), (sign * obs[3] * 0.6).tanh(), 0.2 * sign];
         buffer.push(&obs, &action, &next).unwrap();
         obs = next;

@@ -197,8 +197,8 @@ fn sac_losses_by_hand() {
     critic /= 2.0;
     let (mut policy, mut temperature) = (0.0, 0.0);
     for i in 0..2 {
-        for b in 0..2 {
-            let lp = log_prob(i, eps[i][b]);
+        for &e in &eps[i] {
+            let lp = log_prob(i, e);
             policy += alpha[i] * lp - Q1[i].min(Q2[i]);
             temperature += -alpha[i] * (lp + -4.0);
         }

@@ -46,7 +46,7 @@ pub const MAIN_TASK_INDEX: usize = 2;
 
 /// Whether a scheduler decision is due at `step` (0-based step within the episode).
 pub fn is_decision_step(step: usize) -> bool {
-    step % PERIOD == 0
+    step.is_multiple_of(PERIOD)
 }
 
 /// One scheduler decision.

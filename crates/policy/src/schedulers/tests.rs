@@ -325,7 +325,7 @@ fn conditional_choices_follow_the_previous_task_row() {
     let mut r = rng(4);
     // Transition counts previous → next over many episodes.
     let mut after_lift = vec![0u64; 6];
-    let mut first = vec![0u64; 6];
+    let mut first = [0u64; 6];
     for _ in 0..6000 {
         c.begin_episode();
         let mut prev = c.choose(&mut r).unwrap().index;
@@ -410,6 +410,6 @@ fn json_state_resumes_exactly() {
     let block = format!("\"block\":{RECYCLE_BLOCK_EPISODES}");
     assert!(recycle.contains(&block), "{recycle}");
     let zero_block = recycle.replace(&block, "\"block\":0");
-    let err = AnyScheduler::from_json(&zero_block).err().expect("a zero block is refused");
+    let err = AnyScheduler::from_json(&zero_block).expect_err("a zero block is refused");
     assert!(err.to_string().contains("block of 0"), "{err}");
 }

@@ -218,7 +218,7 @@ fn teleop_through_a_pseudo_terminal_records_a_labelled_episode() {
         shell_quote(&err_file),
         shell_quote(&rc_file)
     );
-    let tmux = tmux_session(&root, &script);
+    let tmux = tmux_session(root, &script);
     let seen = solve_close_gripper(&tmux, &rc_file, &err_file);
     assert!(seen.prompt, "the screen never prompted close_gripper:\n{}", seen.last_screen);
     assert!(seen.clock, "the screen never showed a running episode clock:\n{}", seen.last_screen);
@@ -267,7 +267,7 @@ fn teleop_drives_a_live_simulator_node_over_dds() {
         shell_quote(&err_file),
         shell_quote(&rc_file)
     );
-    let tmux = tmux_session(&root, &script);
+    let tmux = tmux_session(root, &script);
     let seen = solve_close_gripper(&tmux, &rc_file, &err_file);
     assert!(seen.prompt && seen.clock, "the live screen showed no prompt or clock:\n{}", seen.last_screen);
     let (rc, stderr) = quit(&tmux, &rc_file, &err_file);
