@@ -1,5 +1,5 @@
 //! Expert data for the learner, from demonstration bags: per task label, the transitions
-//! (s, a, s', final) the reference keeps in its `int_{i}.gz` buffers (reference section 7).
+//! (s, a, s', final) the original code keeps in its `int_{i}.gz` buffers (`create_expert_data.py`).
 //!
 //! Each `command` is joined with the `observation` of the same `StepId` (s) and the one of the
 //! next step of the same episode and env (s'). A command without both is not a transition.
@@ -17,10 +17,8 @@ use lfgp_msgs::msg::{Command, Observation};
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
-/// Floats in an observation (`Observation.state`).
-pub const OBS_DIM: usize = 59;
-/// Floats in an action (`Command.action`).
-pub const ACTION_DIM: usize = 4;
+/// Floats in an observation (`Observation.state`) and in an action (`Command.action`).
+pub use lfgp_core::{ACTION_DIM, OBS_DIM};
 
 /// The transitions of one task, in contiguous row-major buffers.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -10,7 +10,8 @@
 //! - [`read_expert_buffers`] turns demonstration bags into per-task (s, a, s', final) buffers.
 //! - [`mod@bench`] measures recording and reading speed.
 //!
-//! The format facts behind all this are in `shared/spec/bag-format.md`.
+//! The format is rosbag2's as ROS 2 Jazzy writes it: MCAP files with `ros2msg` schemas and CDR
+//! messages, a `rosbag2` metadata record in each file, and `metadata.yaml` version 9.
 #![warn(missing_docs)]
 
 pub mod bench;

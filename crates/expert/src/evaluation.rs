@@ -1,5 +1,5 @@
-//! The expert-data episode protocol of the reference (`shared/spec/reference-implementation.md`
-//! section 7) and success-rate measurement: one task per episode from a fresh reset, 90 steps
+//! The expert-data episode protocol of the original code (`rl_sandbox/examples/lfgp/experts/
+//! create_expert_data.py`) and success-rate measurement: one task per episode from a fresh reset, 90 steps
 //! (120 for Unstack-Stack), success = the environment's latched success of that task.
 
 use crate::experts::{Expert, expert_for};

@@ -6,7 +6,7 @@
 //!   successful episodes kept; Open starts with a 45-step pre-phase (70 for Insert) of a randomly
 //!   drawn expert, kept only if that expert was Open's; Close starts with 15 steps of the expert
 //!   at task index 3, stored as Close data; per task, 800 regular pairs then the final pairs of
-//!   200 further successful episodes (reference-implementation.md, section 7).
+//!   200 further successful episodes (`rl_sandbox/examples/lfgp/experts/create_expert_data.py`).
 //! - **free play** (the paper's system figure): 360-step episodes without resets between tasks;
 //!   the intention switches every 45 steps, drawn uniformly; everything is kept.
 //!

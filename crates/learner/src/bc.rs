@@ -18,9 +18,8 @@
 //!   transitions and stops once the validation loss has not improved for 100 epochs; the
 //!   weights of the best validation epoch are restored.
 //!
-//! Performance note: the network's policy interface evaluates every head on a batch, so a
-//! T-task update computes T² head passes where T would do (T = 6: about 3× the work of the
-//! update's useful part). A per-head forward on the network would remove it.
+//! Each task's batch goes through the trunk and that task's head only
+//! ([`ActorCritic::policy_head`]), in the loss and in the early-stopping validation loss alike.
 
 use crate::error::{LearnerError, Result};
 use crate::optimizer::{Adam, AdamConfig};

@@ -63,7 +63,7 @@ impl LearnerNetworks for DacNets {
     }
 }
 
-/// Learner hyperparameters; `Default` is LfGP's (reference §6).
+/// Learner hyperparameters; `Default` is LfGP's (`rl_sandbox/examples/lfgp/run_lfgp.py`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LearnerConfig {
     /// The SAC part.

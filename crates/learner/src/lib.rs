@@ -4,7 +4,7 @@
 //!   temperatures, optimizers, noise RNG and counters, with [`Learner::update`] (discriminator
 //!   step, rewards = raw logits of the stepped discriminator, SAC-X step) and exact checkpoints
 //!   ([`Learner::save`], [`Learner::load`], [`Learner::restore`]).
-//! - [`SacState`]: the SAC-X intention update of reference §6 for any
+//! - [`SacState`]: the SAC-X intention update of the original code for any
 //!   [`lfgp_policy::ActorCritic`].
 //! - [`Discriminator`]: the multitask tanh discriminator, BCE in softplus form and the two-sided
 //!   per-element gradient penalty with an analytic input gradient.

@@ -35,12 +35,9 @@ use std::collections::BTreeMap;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
-/// Floats of an environment observation.
-pub const OBS_DIM: usize = 59;
-/// Floats of a stored row and of the networks' observation input: observation + absorbing flag.
-pub const ROW_DIM: usize = OBS_DIM + 1;
-/// Floats of an action.
-pub const ACTION_DIM: usize = 4;
+/// Floats of an environment observation, of a stored row and of the networks' observation input
+/// (observation + absorbing flag), and of an action.
+pub use lfgp_core::{ACTION_DIM, OBS_DIM, ROW_DIM};
 /// Batch size of every update in the reference.
 pub const BATCH_SIZE: usize = 256;
 /// Share of a discriminator expert batch taken from final transitions.

@@ -1,4 +1,4 @@
-//! The SAC-X intention update (reference §6), for any [`ActorCritic`]: LfGP's multitask network
+//! The SAC-X intention update (`rl_sandbox/algorithms/sac_x/intentions_update/sac_intentions.py`), for any [`ActorCritic`]: LfGP's multitask network
 //! (T tasks over a shared trunk) and DAC's separate networks (T = 1) run the same code.
 //!
 //! For a batch of `n` rows and per-task rewards `r` `(n, T)`:
@@ -19,7 +19,7 @@ use crate::optimizer::{Adam, AdamConfig, polyak_update};
 use candle_core::{DType, Device, Tensor, Var};
 use lfgp_policy::{ActorCritic, Noise, Weights};
 
-/// SAC hyperparameters; `Default` is LfGP's (reference §6).
+/// SAC hyperparameters; `Default` is LfGP's (`run_lfgp.py`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SacConfig {
     /// Discount γ (0.99).

@@ -16,10 +16,8 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-/// Floats of an observation's state.
-pub const STATE_DIM: usize = 59;
-/// Floats of an action.
-pub const ACTION_DIM: usize = 4;
+/// Floats of an observation's state and of an action.
+pub use lfgp_core::{ACTION_DIM, OBS_DIM as STATE_DIM};
 
 /// One joined transition.
 #[derive(Clone, Debug, PartialEq)]

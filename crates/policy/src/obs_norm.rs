@@ -16,8 +16,9 @@ use anyhow::{Result, bail};
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
 
-/// Floats of a state the normaliser covers (the absorbing flag after it is left alone).
-pub const NORM_DIM: usize = 59;
+/// Floats of a state the normaliser covers: the observation (the absorbing flag after it is left
+/// alone).
+pub const NORM_DIM: usize = lfgp_core::OBS_DIM;
 /// Tensor name of the shift (the expert mean).
 pub const SHIFT_TENSOR: &str = "obs_norm.shift";
 /// Tensor name of the scale (1 / standard deviation).

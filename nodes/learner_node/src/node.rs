@@ -27,7 +27,6 @@ use lfgp_msgs::msg::{Command, EvalReport, Observation, PolicyCheckpoint};
 use lfgp_msgs::std_msgs::msg::Header;
 use lfgp_runtime::progress::Progress;
 use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
-use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -63,29 +62,6 @@ pub struct LearnerStats {
     pub checkpoints_published: u64,
     /// Evaluations published.
     pub evaluations_published: u64,
-}
-
-/// Entry point of the `learner_node` executable.
-pub fn main() -> ExitCode {
-    let (args, ros_args) = match lfgp_runtime::init_from_env_args() {
-        Ok(split) => split,
-        Err(e) => {
-            eprintln!("learner_node: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    clap::Command::new("learner_node")
-        .about("The LfGP learner as a ROS 2 node: joins observation and command topics of one or many actors into transitions, trains LfGP, DAC or BC, publishes policy_checkpoint and eval.")
-        .version(env!("CARGO_PKG_VERSION"))
-        .after_help(lfgp_runtime::help_text(&param_specs()))
-        .get_matches_from(args);
-    match run(ros_args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("learner_node: error: {e:#}");
-            ExitCode::from(1)
-        }
-    }
 }
 
 /// Runs the node until the run ends or shutdown.

@@ -1,8 +1,8 @@
 //! The learner's parameters (node name `learner`) and the run settings built from them.
 //!
 //! One list, [`param_specs`], serves the `learner_node` executable, `lfgp learn`, the
-//! in-process `lfgp launch` and `--help`; its defaults are the reference's settings
-//! (reference §6, §9), and `params/<task>_<method>.yaml` override what differs per experiment.
+//! in-process `lfgp launch` and `--help`; its defaults are the original code's settings
+//! (`rl_sandbox/examples/lfgp/run_lfgp.py`, its evaluation protocol included), and `params/<task>_<method>.yaml` override what differs per experiment.
 
 use anyhow::{Result, anyhow, bail};
 use lfgp_learner::bc::BcConfig;
@@ -14,14 +14,12 @@ use lfgp_sim::Task;
 use lfgp_sim::tasks::task_list;
 use std::path::PathBuf;
 
-/// Main tasks a run can learn.
-pub const MAIN_TASKS: [&str; 7] = ["stack", "unstack_stack", "bring", "insert", "lift", "reach", "move_object"];
-
 /// The learner's parameters.
 pub fn param_specs() -> Vec<ParamSpec> {
     vec![
         ParamSpec::string("method", "lfgp", "what to train").choices(&Method::NAMES),
-        ParamSpec::string("main_task", "stack", "main task; LfGP and multitask BC learn its whole task list").choices(&MAIN_TASKS),
+        ParamSpec::string("main_task", "stack", "main task; LfGP and multitask BC learn its whole task list")
+            .choices(&lfgp_core::tasks::main_task_names()),
         ParamSpec::string("scheduler", "wrs_hc", "LfGP's intention scheduler (the policy nodes run it; in process, the launch does)")
             .choices(&SchedulerKind::NAMES),
         ParamSpec::int("seed", 0, "seed of the networks, the update noise and, in process, the environment").range(0.0, 9.0e15),
@@ -94,7 +92,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
     ]
 }
 
-/// The update hyperparameters from the parameters (defaults: reference §6).
+/// The update hyperparameters from the parameters (defaults: `run_lfgp.py`'s).
 fn learner_config(p: &Params) -> LearnerConfig {
     use lfgp_learner::AdamConfig;
     let wd = p.double("weight_decay");

@@ -9,6 +9,7 @@
 
 use anyhow::{Context as _, Result, bail};
 use futures::StreamExt as _;
+use lfgp_core::{ACTION_DIM, OBS_DIM};
 use lfgp_msgs::msg::{Command, Observation, StepId};
 use lfgp_msgs::std_msgs::msg::Header;
 use lfgp_runtime::{DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode, qos};
@@ -49,7 +50,7 @@ pub fn state_value(k: u32, i: usize) -> f32 {
 }
 
 /// The echo rule: the action a responder sends for an observation.
-pub fn echo_action(state: &[f32; 59], scale: f32) -> [f32; 4] {
+pub fn echo_action(state: &[f32; OBS_DIM], scale: f32) -> [f32; ACTION_DIM] {
     std::array::from_fn(|j| (state[j] * scale).clamp(-1.0, 1.0))
 }
 
@@ -163,7 +164,7 @@ async fn initiate(args: DdsArgs, ros_args: RosArgs) -> Result<ExitCode> {
             started_timing = Instant::now();
         }
         let id = StepId { env: env.clone(), episode: 0, step: k };
-        let state: [f32; 59] = std::array::from_fn(|i| state_value(k, i));
+        let state: [f32; OBS_DIM] = std::array::from_fn(|i| state_value(k, i));
         let obs = Observation {
             header: Header { stamp: node.clock().now(), frame_id: "panda_link0".into() },
             id: id.clone(),

@@ -4,6 +4,7 @@
 //! learning curves and a bar chart.
 
 use anyhow::{Context as _, Result, anyhow, bail};
+use lfgp_core::tasks::PAPER_MAIN_TASKS;
 use lfgp_learner::evaluation::{self, CSV_FILE, EvalConfig, EvalLog, EvalProgress, EvalResult};
 use lfgp_learner::{CheckpointState, DacLearner, LfgpLearner, STATE_FILE, TENSORS_FILE};
 use lfgp_policy::PolicyActor;
@@ -14,8 +15,6 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// Main tasks a learner is trained for.
-const MAIN_TASKS: [&str; 4] = ["stack", "unstack_stack", "bring", "insert"];
 /// Least time between two progress lines.
 const PROGRESS_EVERY: Duration = Duration::from_secs(5);
 /// The learning-curve picture written next to `eval.csv`.
@@ -46,7 +45,7 @@ pub struct EvalArgs {
     checkpoint: PathBuf,
     /// Main task (its task list gives the environment's tasks and the heads' meaning); needed
     /// unless the number of heads tells it (7: insert).
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(MAIN_TASKS))]
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(PAPER_MAIN_TASKS.map(Task::name)))]
     main_task: Option<String>,
     /// Method label of the CSV rows (lfgp, dac, multitask_bc, bc, ...); a checkpoint
     /// directory's own method by default; required for a bare actor file.
@@ -163,8 +162,7 @@ fn main_task(option: Option<&str>, recorded: Option<Task>, heads: usize) -> Resu
     if let Some(task) = recorded {
         return Ok(task);
     }
-    let fitting: Vec<&str> =
-        MAIN_TASKS.iter().copied().filter(|t| Task::from_name(t).is_some_and(|t| task_list(t).len() == heads)).collect();
+    let fitting: Vec<&str> = PAPER_MAIN_TASKS.iter().filter(|t| task_list(**t).len() == heads).map(|t| t.name()).collect();
     match fitting[..] {
         [only] => Ok(Task::from_name(only).expect("a task name")),
         _ if heads == 1 => bail!("--main-task is needed: a single-task actor does not say which task it learnt"),

@@ -1,0 +1,145 @@
+//! Plain-slice host kernels: the element trait [`HostFloat`], borrowed matrices [`HostMat`] and
+//! a matmul over them ([`host_matmul`]), for code that runs on host buffers instead of candle
+//! tensors (the discriminator's fused loss-and-gradient pass).
+
+use super::*;
+
+/// The element types of the host kernels: f32 and f64 (conversions and arithmetic come from
+/// candle's [`candle_core::WithDType`]).
+pub trait HostFloat: candle_core::WithDType + std::ops::Neg<Output = Self> + std::iter::Sum {
+    /// `x ← tanh x` elementwise ([`tanh_f32_in_place`] for f32, `f64::tanh` for f64).
+    fn tanh_in_place(x: &mut [Self]);
+    /// `eˣ`.
+    fn exp(self) -> Self;
+    /// `ln x`.
+    fn ln(self) -> Self;
+    /// `√x`.
+    fn sqrt(self) -> Self;
+    /// `|x|`.
+    fn abs(self) -> Self;
+}
+
+macro_rules! host_float {
+    ($t:ty, $tanh:expr) => {
+        impl HostFloat for $t {
+            fn tanh_in_place(x: &mut [Self]) {
+                $tanh(x)
+            }
+            fn exp(self) -> Self {
+                <$t>::exp(self)
+            }
+            fn ln(self) -> Self {
+                <$t>::ln(self)
+            }
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            fn abs(self) -> Self {
+                <$t>::abs(self)
+            }
+        }
+    };
+}
+
+host_float!(f32, tanh_f32_in_place);
+host_float!(f64, |x: &mut [f64]| x.iter_mut().for_each(|v| *v = v.tanh()));
+
+/// A row-major host matrix (`rows × cols` values in `data`), read as is or transposed by
+/// [`host_matmul`].
+#[derive(Debug, Clone, Copy)]
+pub struct HostMat<'a, T> {
+    data: &'a [T],
+    rows: usize,
+    cols: usize,
+    row_stride: usize,
+    transposed: bool,
+}
+
+impl<'a, T> HostMat<'a, T> {
+    /// The row-major `rows × cols` matrix in `data[..rows · cols]`.
+    pub fn new(data: &'a [T], rows: usize, cols: usize) -> Result<Self> {
+        if data.len() < rows * cols {
+            candle_core::bail!("a {rows}×{cols} host matrix needs {} values, got {}", rows * cols, data.len());
+        }
+        Ok(Self { data, rows, cols, row_stride: cols, transposed: false })
+    }
+
+    /// The `rows × cols` matrix whose row `i` is `data[i · row_stride ..][..cols]` (a column
+    /// block of a wider row-major matrix).
+    pub fn with_row_stride(data: &'a [T], rows: usize, cols: usize, row_stride: usize) -> Result<Self> {
+        let needed = if rows == 0 { 0 } else { (rows - 1) * row_stride + cols };
+        if row_stride < cols || data.len() < needed {
+            candle_core::bail!("a {rows}×{cols} host matrix with row stride {row_stride} needs {needed} values, got {}", data.len());
+        }
+        Ok(Self { data, rows, cols, row_stride, transposed: false })
+    }
+
+    /// The transpose (no copy).
+    pub fn t(self) -> Self {
+        Self { transposed: !self.transposed, ..self }
+    }
+
+    /// Logical (rows, cols) after any transpose.
+    pub fn dims(&self) -> (usize, usize) {
+        if self.transposed { (self.cols, self.rows) } else { (self.rows, self.cols) }
+    }
+
+    /// (row stride, column stride) of the logical matrix in `data`.
+    fn strides(&self) -> (isize, isize) {
+        if self.transposed { (1, self.row_stride as isize) } else { (self.row_stride as isize, 1) }
+    }
+}
+
+/// `dst ← a·b` (or `dst ← dst + a·b` with `accumulate`) for `a` `m × k`, `b` `k × n` and `dst`
+/// the row-major `m × n` values in `dst[..m · n]`, with candle's gemm kernels and thread count.
+/// Transposed operands are read in place.
+pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_, T>, b: HostMat<'_, T>) -> Result<()> {
+    let ((m, k), (k2, n)) = (a.dims(), b.dims());
+    if k != k2 {
+        candle_core::bail!("host matmul of {m}×{k} by {k2}×{n}");
+    }
+    if dst.len() < m * n {
+        candle_core::bail!("host matmul needs a {m}×{n} destination, got {} values", dst.len());
+    }
+    if m == 0 || n == 0 {
+        return Ok(());
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].iter_mut().for_each(|v| *v = T::zero());
+        }
+        return Ok(());
+    }
+    let (a_rs, a_cs) = a.strides();
+    let (b_rs, b_cs) = b.strides();
+    let threads = candle_core::utils::get_num_threads();
+    let parallelism = if threads > 1 { ::gemm::Parallelism::Rayon(threads) } else { ::gemm::Parallelism::None };
+    // SAFETY: the destination holds m·n values (checked), written row-major with strides (n, 1);
+    // `a` reads only indices i·a_rs + p·a_cs < rows·cols ≤ data.len() for i < m, p < k (the
+    // logical shape is the stored one, possibly transposed), and likewise `b`. The slices do not
+    // overlap: dst is borrowed mutably while a and b are shared borrows.
+    unsafe {
+        ::gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.data.as_ptr(),
+            a_cs,
+            a_rs,
+            b.data.as_ptr(),
+            b_cs,
+            b_rs,
+            T::one(),
+            T::one(),
+            false,
+            false,
+            false,
+            parallelism,
+        );
+    }
+    Ok(())
+}
