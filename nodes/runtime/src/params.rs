@@ -526,7 +526,6 @@ mod tests {
         let missing = dir.join("missing.yaml");
         let err = resolve(&["--ros-args", "--params-file", missing.to_str().unwrap()]).unwrap_err().to_string();
         assert!(err.contains("missing.yaml") && err.contains("cannot read"), "{err}");
-        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -81,7 +81,6 @@ fn run<M: LearnerNetworks>(tasks: usize) {
     let fresh = snapshot(&Learner::<M>::new(sizes, cfg, 42, DType::F32, &dev).unwrap());
     let moved = fresh.iter().zip(&a).filter(|((n, _), _)| n.starts_with("net/")).filter(|((_, x), (_, y))| x != y).count();
     assert!(moved > 0);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -111,7 +110,6 @@ fn loading_the_wrong_method_or_a_missing_checkpoint_fails_cleanly() {
     other.save(&dir).unwrap();
     let mut l = l;
     assert!(l.restore(&dir).is_err());
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

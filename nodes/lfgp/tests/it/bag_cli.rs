@@ -61,5 +61,4 @@ fn info_and_check_report_a_demonstration_bag() {
     std::fs::write(&junk, b"not an mcap file at all").unwrap();
     let out = wait_bounded(lfgp(0, &["bag", "check", junk.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag check");
     assert!(!out.status.success() && text(&out).1.contains("junk.mcap"), "{:?}", text(&out));
-    std::fs::remove_dir_all(&root).ok();
 }

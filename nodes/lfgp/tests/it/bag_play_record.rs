@@ -33,19 +33,25 @@ fn value(line: &str, key: &str) -> f64 {
         .unwrap()
 }
 
-#[test]
-fn a_replay_recorded_again_has_every_message_with_the_same_bytes() {
-    let domain = lfgp_test_support::domain();
-    let tmp = Scratch::new("play-record");
-    let original = tmp.join("original");
+/// Collects a reach bag with the scripted experts, in process: `pairs` pairs per task, `seed`.
+fn collect_reach_bag(out: &Path, pairs: u32, seed: u32) {
+    let (pairs, seed) = (pairs.to_string(), seed.to_string());
     let made = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "10", "--seed", "2", "--out", original.to_str().unwrap()])
+        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", &pairs, "--seed", &seed, "--out", out.to_str().unwrap()])
             .spawn()
             .unwrap(),
         Duration::from_secs(120),
         "lfgp expert",
     );
     assert!(made.status.success(), "{:?}", text(&made));
+}
+
+#[test]
+fn a_replay_recorded_again_has_every_message_with_the_same_bytes() {
+    let domain = lfgp_test_support::domain();
+    let tmp = Scratch::new("play-record");
+    let original = tmp.join("original");
+    collect_reach_bag(&original, 10, 2);
     let recorded = payloads(&original);
     let total: usize = recorded.values().map(Vec::len).sum();
     let span = log_span_s(&original);
@@ -324,14 +330,7 @@ fn lockstep_play_waits_for_a_live_agent_to_answer_every_observation() {
     let domain = lfgp_test_support::domain();
     let tmp = Scratch::new("play-lockstep");
     let bag = tmp.join("bag");
-    let made = wait_bounded(
-        lfgp(0, &["expert", "--main-task", "reach", "--pairs-per-task", "5", "--seed", "8", "--out", bag.to_str().unwrap()])
-            .spawn()
-            .unwrap(),
-        Duration::from_secs(120),
-        "lfgp expert",
-    );
-    assert!(made.status.success(), "{:?}", text(&made));
+    collect_reach_bag(&bag, 5, 8);
     let recorded = payloads(&bag);
     let observations = recorded["/lfgp/observation"].len();
     let total: usize = recorded.values().map(Vec::len).sum();

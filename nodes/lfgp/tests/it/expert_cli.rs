@@ -40,7 +40,6 @@ fn scripted_collection_records_labelled_per_task_data() {
         "lfgp expert",
     );
     assert!(!again.status.success() && text(&again).1.contains("exists"), "{:?}", text(&again));
-    std::fs::remove_dir_all(&root).ok();
 }
 
 #[test]
@@ -78,7 +77,6 @@ fn free_play_chains_intentions_without_resets() {
         assert!(buffer.len() >= 45 && buffer.len() % 45 == 0, "{task}: {} pairs", buffer.len());
         assert_eq!(buffer.final_indices().len(), buffer.len() / 45, "{task}: one final per intention");
     }
-    std::fs::remove_dir_all(&root).ok();
 }
 
 #[test]
@@ -94,5 +92,4 @@ fn sigterm_stops_a_collection_with_a_finished_bag() {
     // Finished normally: it passes the check without recovery.
     let check = wait_bounded(lfgp(0, &["bag", "check", out.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag check");
     assert!(check.status.success(), "{:?}", text(&check));
-    std::fs::remove_dir_all(&root).ok();
 }

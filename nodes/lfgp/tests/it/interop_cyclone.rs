@@ -94,7 +94,6 @@ fn namespace_remap_params_file_and_overrides_take_effect_on_the_wire() {
     assert!(peer_out.status.success(), "Cyclone side found problems:\n{pout}\n{perr}\necho node:\n{eout}\n{eerr}");
     assert_eq!(peer_result(&pout)["commands"], 20, "{pout}");
     assert!(eerr.contains("SIGTERM received") && eerr.contains("answered 20 observations"), "clean shutdown expected:\n{eerr}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

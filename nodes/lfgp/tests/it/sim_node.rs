@@ -112,7 +112,6 @@ fn render_draws_an_episode() {
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
     assert!(bytes.len() > 20_000, "a real picture, not an empty canvas: {} bytes", bytes.len());
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -129,5 +128,4 @@ fn demo_drives_the_simulator_over_dds_to_a_stack() {
     assert!(out.status.success(), "{stdout}\n{stderr}");
     assert!(stdout.contains("demo steps=360 stack_success=true"), "{stdout}");
     assert!(std::fs::metadata(&png).unwrap().len() > 20_000);
-    std::fs::remove_dir_all(&dir).ok();
 }
