@@ -4,13 +4,8 @@
 //! `manipulator_learning/sim/robots/manipulator_wrapper.py::apply_action`); `grip` < 0 opens the
 //! gripper and ≥ 0 closes it, as in the original environment.
 
-use std::ops::Range;
-
 /// Length of the action vector.
 pub const ACTION_DIM: usize = 4;
-
-/// The translation commands, x y z in the robot base frame.
-pub const TRANSLATION: Range<usize> = 0..3;
 
 /// Index of the vertical translation command.
 pub const Z: usize = 2;

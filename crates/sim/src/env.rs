@@ -218,7 +218,7 @@ impl PlayEnv {
         let target = tool_target(Point3::from(self.desired_tcp));
         let q_start = self.q_command;
         let q_goal = solve_ik(&self.model, &target, &q_start, &RESET_JOINTS, &self.ik).q;
-        self.gripper_closed = clipped_action[3] >= 0.0;
+        self.gripper_closed = lfgp_core::action::closes(clipped_action[lfgp_core::action::GRIP]);
         self.world.set_gripper(self.gripper_closed);
 
         let n = self.cfg.physics.steps_per_control;

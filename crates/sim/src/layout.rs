@@ -10,8 +10,9 @@ use std::ops::Range;
 
 pub use lfgp_core::observation::*;
 
-/// One block's position, orientation, linear and angular velocity.
-pub type BlockState = (Vector3<f64>, UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>);
+/// One block's entries of an observation, before encoding: position, orientation, linear and
+/// angular velocity (the physics' own block record is `world::BlockState`).
+pub type BlockEntries = (Vector3<f64>, UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>);
 
 /// Everything an observation is made of, before encoding.
 #[derive(Clone, Debug, PartialEq)]
@@ -25,7 +26,7 @@ pub struct ObservationParts {
     /// Finger readings at t−2 and t−1.
     pub finger_history: [[f32; 2]; 2],
     /// Per block (blue, green): position, orientation, linear and angular velocity.
-    pub blocks: [BlockState; 2],
+    pub blocks: [BlockEntries; 2],
     /// Zone positions (blue, green).
     pub zones: [Vector3<f64>; 2],
     /// Wrist force on the gripper (N), sensor frame.

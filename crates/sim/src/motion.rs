@@ -118,7 +118,7 @@ pub fn record_stack_demonstration(env: &mut crate::PlayEnv, seed: u64) -> crate:
     for step in 0..env.config().episode_steps {
         let action = if follower.done() { [0.0, 0.0, 0.0, -1.0] } else { follower.action(env.observation()) };
         let Ok(result) = env.step(action) else { break };
-        record(&mut trace, &result.observation, action[3] >= 0.0);
+        record(&mut trace, &result.observation, lfgp_core::action::closes(action[lfgp_core::action::GRIP]));
         for (i, (now, before)) in result.status.success.iter().zip(fired.iter_mut()).enumerate() {
             if *now && !*before {
                 *before = true;

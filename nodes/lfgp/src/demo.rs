@@ -123,7 +123,7 @@ async fn demo(args: DemoArgs, ros_args: RosArgs) -> Result<ExitCode> {
         trace.ee.push(p(layout::EE_POS));
         trace.blue.push(p(layout::BLUE_POS));
         trace.green.push(p(layout::GREEN_POS));
-        trace.gripper_closed.push(action[3] >= 0.0);
+        trace.gripper_closed.push(lfgp_core::action::closes(action[lfgp_core::action::GRIP]));
         if obs.truncated {
             break;
         }

@@ -48,8 +48,8 @@ pub use screen::*;
 /// another task's label, as the guide writes it).
 pub const TELEOP_SOURCE: &str = "teleop:keyboard";
 
-/// Control period: 20 Hz, the simulator's control rate.
-pub const TELEOP_PERIOD: Duration = Duration::from_millis(50);
+/// Control period: one step at the environment's control rate.
+pub const TELEOP_PERIOD: Duration = Duration::from_millis(1000 / lfgp_core::episode::CONTROL_HZ as u64);
 
 /// Pause after every reset, before the first step, so the person can read the new prompt.
 pub const READY_PAUSE: Duration = Duration::from_millis(1500);
