@@ -1,4 +1,6 @@
 # bring / bc_early_stop: single-task BC with early stopping (70/30 split, patience 100 epochs).
+# Expert data: 4,800 + 1,200 pairs of the main task (expert_pairs_per_task and
+# expert_extra_final_pairs times the task list's 6 tasks), as many as the multitask methods read in all.
 # The paper's settings (reference implementation: run_lfgp.py, train_lfgp_sac.py).
 # Run: lfgp launch params/bring_bc_early_stop.yaml   (add --mode processes for separate nodes over DDS)
 /**:
@@ -8,6 +10,7 @@ launch:
   ros__parameters:
     mode: in_process        # in_process | processes
     actors: 1               # processes mode: simulator + policy node pairs
+    seeds: [1, 2, 3, 4, 5]  # the paper's five seeds, each into out_dir/seed_<k> (--seeds 1 runs one)
 /**/learner:
   ros__parameters:
     method: bc_early_stop

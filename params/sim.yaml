@@ -3,7 +3,7 @@
 /**/sim:
   ros__parameters:
     seed: 0                  # episode k resets with seed + k
-    variant: ""              # "" or "unstack_stack"
+    variant: auto            # auto (the main task's: unstack_stack for it, else ""), "" or "unstack_stack"
     main_task: stack         # the task list judged on task_status
     mode: lockstep           # lockstep | realtime
     rate_hz: 20.0            # realtime mode only

@@ -8,6 +8,7 @@ launch:
   ros__parameters:
     mode: in_process        # in_process | processes
     actors: 1               # processes mode: simulator + policy node pairs
+    seeds: [1, 2, 3, 4, 5]  # the paper's five seeds, each into out_dir/seed_<k> (--seeds 1 runs one)
 /**/learner:
   ros__parameters:
     method: lfgp

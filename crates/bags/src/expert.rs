@@ -58,12 +58,65 @@ impl TaskBuffer {
     pub fn final_indices(&self) -> Vec<usize> {
         self.is_final.iter().enumerate().filter(|(_, f)| **f).map(|(i, _)| i).collect()
     }
+    /// The share of a reference-protocol dataset a run reads: the first `regular` transitions
+    /// (in recorded order), then the final transition of each later demonstration (the
+    /// success-triggering last pair of every further successful episode) up to `extra_finals`
+    /// of them. That is how the original data were cut (`create_subsampled_data.py`: the
+    /// first 800 pairs, then the last pairs of 200 further trajectories), so a collection made
+    /// to 800 + 200 reads back whole at 800 + 200, and a larger one gives the same kind of data
+    /// at any smaller share. The last regular transition ends a demonstration (it is final).
+    /// A buffer holding less gives what it has.
+    pub fn protocol_share(&self, regular: usize, extra_finals: usize) -> ProtocolShare {
+        let regular = regular.min(self.len());
+        let mut out = TaskBuffer::default();
+        let finals: Vec<usize> = (regular..self.len()).filter(|&i| self.is_final[i]).take(extra_finals).collect();
+        out.reserve(regular + finals.len());
+        for i in (0..regular).chain(finals.iter().copied()) {
+            out.observations.extend_from_slice(self.observation(i));
+            out.actions.extend_from_slice(self.action(i));
+            out.next_observations.extend_from_slice(self.next_observation(i));
+            out.is_final.push(self.is_final[i] || i + 1 == regular);
+        }
+        ProtocolShare { regular, extra_finals: finals.len(), buffer: out }
+    }
+
+    /// Every `every`-th transition of each demonstration (offsets 0, every, 2·every, … from
+    /// its start) and its last one, as the original's subsampled datasets were made
+    /// (`create_subsampled_data.py` with `keep_every_nth` and `--keep_last`; the paper's
+    /// every-20th ablation, after DAC and GAIL). `every` 1 (or 0) keeps everything.
+    pub fn subsampled(&self, every: usize) -> TaskBuffer {
+        let every = every.max(1);
+        let mut out = TaskBuffer::default();
+        let mut offset = 0;
+        for i in 0..self.len() {
+            if offset % every == 0 || self.is_final[i] {
+                out.observations.extend_from_slice(self.observation(i));
+                out.actions.extend_from_slice(self.action(i));
+                out.next_observations.extend_from_slice(self.next_observation(i));
+                out.is_final.push(self.is_final[i]);
+            }
+            offset = if self.is_final[i] { 0 } else { offset + 1 };
+        }
+        out
+    }
+
     fn reserve(&mut self, n: usize) {
         self.observations.reserve(n * OBS_DIM);
         self.actions.reserve(n * ACTION_DIM);
         self.next_observations.reserve(n * OBS_DIM);
         self.is_final.reserve(n);
     }
+}
+
+/// What [`TaskBuffer::protocol_share`] took.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ProtocolShare {
+    /// The transitions: the regular ones, then the extra finals.
+    pub buffer: TaskBuffer,
+    /// Regular transitions taken.
+    pub regular: usize,
+    /// Extra final transitions taken.
+    pub extra_finals: usize,
 }
 
 /// Counts that explain what was and was not used.
@@ -515,4 +568,59 @@ fn join_into(data: &mut ExpertData, d: Merged, bag: &Path, threads: usize) -> Re
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A buffer of demonstrations with the given lengths; transition i's first observation
+    /// value is i.
+    fn runs(lengths: &[usize]) -> TaskBuffer {
+        let mut b = TaskBuffer::default();
+        let mut i = 0;
+        for &len in lengths {
+            for k in 0..len {
+                b.observations.extend(std::iter::once(i as f32).chain(std::iter::repeat_n(0.0, OBS_DIM - 1)));
+                b.actions.extend([i as f32; ACTION_DIM]);
+                b.next_observations.extend(std::iter::repeat_n(i as f32 + 0.5, OBS_DIM));
+                b.is_final.push(k + 1 == len);
+                i += 1;
+            }
+        }
+        b
+    }
+
+    fn firsts(b: &TaskBuffer) -> Vec<usize> {
+        (0..b.len()).map(|i| b.observation(i)[0] as usize).collect()
+    }
+
+    #[test]
+    fn protocol_share_takes_the_first_regular_pairs_then_later_finals() {
+        // 800 + 200 in miniature: regular demonstrations of 5 + 4 (cut to 9), then 3 finals.
+        let small = runs(&[5, 4, 1, 1, 1]);
+        let whole = small.protocol_share(9, 3);
+        assert_eq!((whole.regular, whole.extra_finals), (9, 3));
+        assert_eq!(whole.buffer, small, "a collection read at its own sizes is read whole");
+        // A larger collection (the single-task share) read at the multitask share: the first 7
+        // transitions (the second demonstration cut after 2), then the last transition of the
+        // cut one and of the next, up to 2.
+        let large = runs(&[5, 4, 6, 3, 1, 1]);
+        let share = large.protocol_share(7, 2);
+        assert_eq!((share.regular, share.extra_finals), (7, 2));
+        assert_eq!(firsts(&share.buffer), vec![0, 1, 2, 3, 4, 5, 6, 8, 14]);
+        assert_eq!(share.buffer.is_final, vec![false, false, false, false, true, false, true, true, true]);
+        assert_eq!(share.buffer.action(8), &[14.0; ACTION_DIM]);
+        assert_eq!(share.buffer.next_observation(7)[0], 8.5);
+        // Every 3rd transition of each demonstration and its last: of [5, 4, 6, 3, 1, 1],
+        // offsets 0, 3, 4 | 0, 3 | 0, 3, 5 | 0, 2 | 0 | 0.
+        let sub = large.subsampled(3);
+        assert_eq!(firsts(&sub), vec![0, 3, 4, 5, 8, 9, 12, 14, 15, 17, 18, 19]);
+        assert_eq!(sub.final_indices().len(), 6);
+        assert_eq!(large.subsampled(1), large);
+        // Too little data: all there is.
+        let short = runs(&[3, 1]).protocol_share(10, 5);
+        assert_eq!((short.regular, short.extra_finals), (4, 0));
+        assert_eq!(short.buffer.len(), 4);
+    }
 }

@@ -30,7 +30,7 @@ mod writer;
 
 pub use check::{CheckReport, FileCheck, check};
 pub use error::{Error, Result};
-pub use expert::{ACTION_DIM, ExpertData, ExpertStats, OBS_DIM, TaskBuffer, read_expert_buffers, read_expert_buffers_with};
+pub use expert::{ACTION_DIM, ExpertData, ExpertStats, OBS_DIM, ProtocolShare, TaskBuffer, read_expert_buffers, read_expert_buffers_with};
 pub use info::{BagInfo, FileSummary, SuccessCount, TaskInfo, TopicSummary};
 pub use metadata::BagMetadata;
 pub use qos::{Durability, History, Qos, Reliability};

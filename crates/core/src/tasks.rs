@@ -5,7 +5,7 @@
 use std::fmt;
 
 /// The task vocabulary (snake_case names as in the message contract).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Task {
     /// Open the gripper near a cube while nearly still.
     OpenGripper,

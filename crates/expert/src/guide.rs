@@ -121,6 +121,10 @@ pub enum Protocol {
         regular_pairs: usize,
         /// Extra final pairs per task (200).
         extra_final_pairs: usize,
+        /// The main task's regular and extra final pairs, where they differ from the other
+        /// tasks': [`Protocol::with_single_task_data`] collects the single-task baselines' share
+        /// too, so every method of a comparison reads the same collection.
+        main_task_pairs: Option<(usize, usize)>,
     },
     /// Tasks chained within long episodes (360 steps in the paper's figure).
     FreePlay {
@@ -132,6 +136,25 @@ pub enum Protocol {
 }
 
 impl Protocol {
+    /// The reference protocol with `regular_pairs` + `extra_final_pairs` per task and, for the
+    /// main task, what the single-task baselines (DAC, BC) read: as many pairs as the multitask
+    /// methods read over the whole task list, `regular × tasks` + `extra × tasks` (4,800 + 1,200
+    /// for Stack's six tasks, 5,600 + 1,400 for Insert's seven; the paper's Table 1). The
+    /// multitask methods read the first `regular` + `extra` of them.
+    pub fn with_single_task_data(main: Task, regular_pairs: usize, extra_final_pairs: usize) -> Protocol {
+        let tasks = lfgp_sim::tasks::task_list(main).len();
+        Protocol::Reference { regular_pairs, extra_final_pairs, main_task_pairs: Some((regular_pairs * tasks, extra_final_pairs * tasks)) }
+    }
+
+    /// The reference protocol's (regular, extra final) pairs of `task` of main task `main`.
+    pub fn reference_targets(&self, main: Task, task: Task) -> (usize, usize) {
+        match *self {
+            Protocol::Reference { main_task_pairs: Some(pairs), .. } if task == main => pairs,
+            Protocol::Reference { regular_pairs, extra_final_pairs, .. } => (regular_pairs, extra_final_pairs),
+            Protocol::FreePlay { pairs_per_task, .. } => (pairs_per_task, 0),
+        }
+    }
+
     /// The contract's name, for `custom_data`.
     pub fn name(&self) -> &'static str {
         match self {
@@ -210,31 +233,32 @@ impl Guide {
     }
 
     fn variant(&self) -> ResetVariant {
-        if self.main == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
+        ResetVariant::of_main_task(self.main)
     }
 
     /// Whether every task has its data.
     pub fn done(&self) -> bool {
-        match self.protocol {
-            Protocol::Reference { regular_pairs, extra_final_pairs } => {
-                self.progress.pairs.iter().all(|(r, e)| *r >= regular_pairs && *e >= extra_final_pairs)
-            }
-            Protocol::FreePlay { pairs_per_task, .. } => self.progress.pairs.iter().all(|(r, _)| *r >= pairs_per_task),
-        }
+        (0..self.tasks.len()).all(|i| {
+            let ((r, e), (want_r, want_e)) = (self.progress.pairs[i], self.targets(i));
+            r >= want_r && e >= want_e
+        })
+    }
+
+    /// The (regular, extra final) pairs task `index` is collected to.
+    fn targets(&self, index: usize) -> (usize, usize) {
+        self.protocol.reference_targets(self.main, self.tasks[index])
     }
 
     /// Pairs collected and pairs wanted over all tasks (each task's count capped at its target),
     /// the measure of a progress bar.
     pub fn completion(&self) -> (u64, u64) {
-        let pairs = &self.progress.pairs;
-        let (done, per_task) = match self.protocol {
-            Protocol::Reference { regular_pairs, extra_final_pairs } => (
-                pairs.iter().map(|(r, e)| r.min(&regular_pairs) + e.min(&extra_final_pairs)).sum::<usize>(),
-                regular_pairs + extra_final_pairs,
-            ),
-            Protocol::FreePlay { pairs_per_task, .. } => (pairs.iter().map(|(r, _)| *r.min(&pairs_per_task)).sum(), pairs_per_task),
-        };
-        (done as u64, (per_task * pairs.len()) as u64)
+        let (mut done, mut wanted) = (0, 0);
+        for (i, (r, e)) in self.progress.pairs.iter().enumerate() {
+            let (want_r, want_e) = self.targets(i);
+            done += r.min(&want_r) + e.min(&want_e);
+            wanted += want_r + want_e;
+        }
+        (done as u64, wanted as u64)
     }
 
     /// One line of per-task counts, e.g. "reach 120+30, lift 98+25".
@@ -259,15 +283,12 @@ impl Guide {
     }
 
     fn reference_episode(&mut self, env: &mut dyn Environment, expert: &mut dyn Demonstrator, sink: &mut dyn Sink) -> anyhow::Result<()> {
-        let Protocol::Reference { regular_pairs, extra_final_pairs } = self.protocol else {
-            unreachable!("called for the reference protocol")
-        };
         // Draw uniformly among the tasks that still need data (the reference draws among all and
         // then has nothing to store for a full task: same distribution over useful episodes).
         let needy: Vec<usize> = (0..self.tasks.len())
-            .filter(|i| {
-                let (r, e) = self.progress.pairs[*i];
-                r < regular_pairs || e < extra_final_pairs
+            .filter(|&i| {
+                let ((r, e), (want_r, want_e)) = (self.progress.pairs[i], self.targets(i));
+                r < want_r || e < want_e
             })
             .collect();
         if needy.is_empty() {
@@ -342,6 +363,7 @@ impl Guide {
         if !succeeded || transitions.is_empty() {
             return Ok(());
         }
+        let (regular_pairs, extra_final_pairs) = self.targets(index);
         let (regular, extra) = &mut self.progress.pairs[index];
         let kept: Vec<Transition> = if *regular < regular_pairs {
             let take = (regular_pairs - *regular).min(transitions.len());
@@ -418,7 +440,12 @@ mod tests {
     #[test]
     fn completion_counts_each_task_up_to_its_target() {
         let tasks = vec![Task::Reach, Task::Lift];
-        let mut guide = Guide::new(Task::Reach, tasks.clone(), Protocol::Reference { regular_pairs: 10, extra_final_pairs: 2 }, 0);
+        let mut guide = Guide::new(
+            Task::Reach,
+            tasks.clone(),
+            Protocol::Reference { regular_pairs: 10, extra_final_pairs: 2, main_task_pairs: None },
+            0,
+        );
         assert_eq!(guide.completion(), (0, 24));
         // Reach over its regular target (extra pairs keep coming as whole episodes), lift short.
         guide.progress.pairs = vec![(13, 1), (4, 0)];
@@ -431,5 +458,60 @@ mod tests {
         let mut free = Guide::new(Task::Reach, tasks, Protocol::FreePlay { pairs_per_task: 5, episode_steps: 360 }, 0);
         free.progress.pairs = vec![(7, 0), (3, 0)];
         assert_eq!(free.completion(), (5 + 3, 10));
+    }
+
+    /// The main task is collected to the single-task baselines' share, the rest to their own.
+    #[test]
+    fn single_task_data_give_the_main_task_the_task_lists_total() {
+        let stack = Protocol::with_single_task_data(Task::Stack, 800, 200);
+        assert_eq!(stack.reference_targets(Task::Stack, Task::Stack), (4800, 1200));
+        assert_eq!(stack.reference_targets(Task::Stack, Task::Lift), (800, 200));
+        let insert = Protocol::with_single_task_data(Task::Insert, 800, 200);
+        assert_eq!(insert.reference_targets(Task::Insert, Task::Insert), (5600, 1400));
+        let tasks = vec![Task::Reach, Task::Lift];
+        let mut guide = Guide::new(
+            Task::Lift,
+            tasks,
+            Protocol::Reference { regular_pairs: 10, extra_final_pairs: 2, main_task_pairs: Some((30, 6)) },
+            0,
+        );
+        assert_eq!(guide.completion(), (0, 12 + 36));
+        guide.progress.pairs = vec![(10, 2), (10, 2)];
+        assert!(!guide.done(), "lift, the main task, still needs its share");
+        guide.progress.pairs = vec![(10, 2), (30, 6)];
+        assert!(guide.done());
+    }
+
+    /// A collection with the single-task share: the main task's buffer holds its regular
+    /// pairs, then one final pair per further episode, like every other task's.
+    #[test]
+    fn single_task_share_is_collected_in_the_reference_order() {
+        use crate::scripted::ScriptedDemonstrator;
+        struct Keep(Vec<(Task, usize)>);
+        impl Sink for Keep {
+            fn episode(&mut self, _: u64, _: ResetVariant, _: &[IntentionEvent], t: &[Transition]) -> anyhow::Result<()> {
+                self.0.push((t[0].task, t.len()));
+                Ok(())
+            }
+        }
+        let tasks = lfgp_sim::tasks::task_list(Task::Reach);
+        let protocol = Protocol::Reference { regular_pairs: 12, extra_final_pairs: 2, main_task_pairs: Some((40, 5)) };
+        let mut guide = Guide::new(Task::Reach, tasks.clone(), protocol, 3);
+        let mut env = lfgp_sim::PlayEnv::new(lfgp_sim::EnvConfig { tasks: tasks.clone(), ..Default::default() }, 3).unwrap();
+        let mut expert = ScriptedDemonstrator::new(0.0, 3);
+        let mut sink = Keep(Vec::new());
+        for _ in 0..5000 {
+            if guide.done() {
+                break;
+            }
+            guide.run_episode(&mut env, &mut expert, &mut sink).unwrap();
+        }
+        assert!(guide.done(), "{}", guide.counts());
+        let reach: Vec<usize> = sink.0.iter().filter(|(t, _)| *t == Task::Reach).map(|(_, n)| *n).collect();
+        let regular: usize = reach.iter().take(reach.len() - 5).sum();
+        assert_eq!(regular, 40);
+        assert!(reach[reach.len() - 5..].iter().all(|&n| n == 1), "{reach:?}");
+        let lift_pairs: usize = sink.0.iter().filter(|(t, _)| *t == Task::Lift).map(|(_, n)| *n).sum();
+        assert_eq!(lift_pairs, 12 + 2);
     }
 }

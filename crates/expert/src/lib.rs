@@ -27,5 +27,5 @@ pub mod scripted;
 pub mod skills;
 
 pub use evaluation::{EpisodeOutcome, EpisodeProtocol, measure_success};
-pub use experts::{ActionNoise, Expert, NoisyExpert, SkillExpert, SkillPolicy, expert_for};
+pub use experts::{ActionNoise, DEFAULT_NOISE, Expert, NoisyExpert, SkillExpert, SkillPolicy, expert_for};
 pub use scene_view::{Block, Observation, SceneView};

@@ -2,8 +2,8 @@
 //! reference expert-data protocol (90-step episodes, 120 for Unstack-Stack; success = the
 //! environment's latched success of that task), and its actions are always valid.
 //!
-//! 20 seeded episodes per task keep this file fast; `cargo run --release -p lfgp-expert
-//! --example expert_rates` measures 100 per task with and without noise.
+//! 20 seeded episodes per task keep this file fast; `lfgp bench experts --noise N` measures 100
+//! per task at any noise level.
 
 use lfgp_expert::evaluation::{EpisodeProtocol, run_episode, run_episodes};
 use lfgp_expert::{Expert, expert_for};

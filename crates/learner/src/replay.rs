@@ -504,6 +504,21 @@ impl ExpertBuffer {
     }
 }
 
+impl ExpertBuffer {
+    /// Appends `n` rows drawn uniformly with replacement from the whole buffer, finals and
+    /// others alike (the paper's expert-sampling ablation).
+    pub fn sample_uniform<R: Rng + ?Sized>(&self, n: usize, rng: &mut R, batch: &mut Batch) -> Result<(), ReplayError> {
+        if self.is_empty() {
+            return Err(ReplayError::Empty("expert buffer".into()));
+        }
+        batch.reserve(n);
+        for _ in 0..n {
+            self.buffer.copy_into(rng.random_range(0..self.len()), batch);
+        }
+        Ok(())
+    }
+}
+
 /// The expert buffers of every task, in task-list order.
 #[derive(Clone, Debug)]
 pub struct ExpertBuffers {
@@ -561,6 +576,15 @@ impl ExpertBuffers {
     ) -> Result<(), ReplayError> {
         for buffer in &self.buffers {
             buffer.sample_final_biased(n, final_proportion, rng, batch)?;
+        }
+        Ok(())
+    }
+
+    /// Like [`ExpertBuffers::sample_discriminator_batch`], each task's rows drawn uniformly
+    /// from its whole buffer.
+    pub fn sample_discriminator_batch_uniform<R: Rng + ?Sized>(&self, n: usize, rng: &mut R, batch: &mut Batch) -> Result<(), ReplayError> {
+        for buffer in &self.buffers {
+            buffer.sample_uniform(n, rng, batch)?;
         }
         Ok(())
     }

@@ -96,6 +96,10 @@ pub struct OnlineConfig {
     pub replay_capacity: usize,
     /// Share of each discriminator expert batch drawn from final transitions (0.95).
     pub final_proportion: f64,
+    /// Draw the discriminator's expert rows uniformly from each task's whole buffer instead
+    /// (`final_proportion` unused): the paper's expert-sampling ablation. Off in the reference.
+    #[serde(default)]
+    pub uniform_expert_sampling: bool,
     /// Initial share of expert rows in each SAC batch (0.1; decays by 0.99999 per update).
     pub expert_rate: f64,
     /// Normalise observations with the expert data's mean and spread before every network
@@ -116,6 +120,7 @@ impl Default for OnlineConfig {
             updates_per_step: 1.0,
             replay_capacity: crate::replay::REFERENCE_CAPACITY,
             final_proportion: crate::replay::FINAL_SAMPLE_PROPORTION,
+            uniform_expert_sampling: false,
             expert_rate: crate::replay::EXPERT_RATE,
             normalize_obs: false,
             seed: 0,
@@ -371,7 +376,11 @@ impl OnlineTrainer {
         expert_rows.clear();
         let rng = learner.noise().rng();
         replay.sample_uniform(n, rng, policy_rows).map_err(batch_err)?;
-        experts.sample_discriminator_batch(n, config.final_proportion, rng, expert_rows).map_err(batch_err)?;
+        if config.uniform_expert_sampling {
+            experts.sample_discriminator_batch_uniform(n, rng, expert_rows).map_err(batch_err)?;
+        } else {
+            experts.sample_discriminator_batch(n, config.final_proportion, rng, expert_rows).map_err(batch_err)?;
+        }
         sample_sac_batch(replay, experts, config.main_index, mix, n, rng, sac_rows).map_err(batch_err)?;
         if let Some(norm) = normalizer {
             for rows in [&mut policy_rows.obs, &mut expert_rows.obs, &mut sac_rows.obs, &mut sac_rows.next_obs] {

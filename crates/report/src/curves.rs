@@ -34,7 +34,7 @@ const COLOURS: [RGBColor; 8] = [
 const CURVES_PX: (u32, u32) = (1100, 650);
 
 /// `1.2M`, `300k`, `950` for an axis label.
-fn steps_label(steps: f64) -> String {
+pub(crate) fn steps_label(steps: f64) -> String {
     if steps >= 1e6 {
         format!("{}M", (steps / 1e5).round() / 10.0)
     } else if steps >= 1e3 {

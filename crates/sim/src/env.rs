@@ -41,6 +41,12 @@ impl ResetVariant {
         }
     }
 
+    /// The variant a main task's episodes reset with: green on blue for Unstack-Stack, the
+    /// default for every other task (the original's `PandaPlayInsertTrayUnstackStack` environment).
+    pub fn of_main_task(main: Task) -> ResetVariant {
+        if main == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
+    }
+
     /// The contract's name (`""` for the default).
     pub fn name(self) -> &'static str {
         match self {
@@ -224,20 +230,18 @@ impl PlayEnv {
         let n = self.cfg.physics.steps_per_control;
         let control_dt = self.cfg.physics.control_dt();
         let qd: [f64; ARM_DOF] = std::array::from_fn(|i| (q_goal[i] - q_start[i]) / control_dt);
-        let mut velocity_before_last = self.block_velocities();
+        // The blocks' velocities before every physics step and after the last, for the
+        // acceleration below.
+        let mut velocities = Vec::with_capacity(n + 1);
+        velocities.push(self.block_velocities());
         for k in 1..=n {
             let s = k as f64 / n as f64;
             let q: [f64; ARM_DOF] = std::array::from_fn(|i| q_start[i] + (q_goal[i] - q_start[i]) * s);
             self.world.set_arm_targets(&q, &qd);
-            if k == n {
-                velocity_before_last = self.block_velocities();
-            }
             self.world.step();
+            velocities.push(self.block_velocities());
         }
-        // Block accelerations: a one-physics-step finite difference at the end of the control step.
-        let dt = self.cfg.physics.dt;
-        let velocity = self.block_velocities();
-        self.block_acceleration = [(velocity[0] - velocity_before_last[0]) / dt, (velocity[1] - velocity_before_last[1]) / dt];
+        self.block_acceleration = block_accelerations(&velocities, self.cfg.physics.dt);
         self.q_command = q_goal;
         self.step += 1;
 
@@ -352,5 +356,67 @@ impl PlayEnv {
     /// The desired (commanded) tool position.
     pub fn desired_tcp(&self) -> Vector3<f64> {
         self.desired_tcp
+    }
+}
+
+/// The interval of the blocks' acceleration finite difference (s): the original environment
+/// (`manipulator_learning`, PyBullet with `time_step=0.01`) differences the velocity against the
+/// one a physics substep earlier. Independent of this simulator's own time step.
+pub const ACCELERATION_INTERVAL: f64 = 0.01;
+
+/// `(v(t) − v(t − ACCELERATION_INTERVAL)) / ACCELERATION_INTERVAL` for each block at the end of a
+/// control step, from `velocities` sampled every `dt` (the first before the control step's first
+/// physics step, the last after its last). The earlier velocity is interpolated linearly
+/// between the two samples around it (1/160 s steps: 1.6 steps back); a control step shorter
+/// than the interval differences over the whole step instead.
+fn block_accelerations(velocities: &[[Vector3<f64>; 2]], dt: f64) -> [Vector3<f64>; 2] {
+    let last = velocities.len() - 1;
+    let steps_back = (ACCELERATION_INTERVAL / dt).min(last as f64);
+    if steps_back <= 0.0 {
+        return [Vector3::zeros(); 2];
+    }
+    let whole = steps_back.floor() as usize;
+    let frac = steps_back - whole as f64;
+    let later = velocities[last - whole];
+    let earlier = if frac > 0.0 { velocities[last - whole - 1] } else { later };
+    let interval = steps_back * dt;
+    std::array::from_fn(|b| {
+        let v_back = later[b] + (earlier[b] - later[b]) * frac;
+        (velocities[last][b] - v_back) / interval
+    })
+}
+
+#[cfg(test)]
+mod acceleration_tests {
+    use super::*;
+
+    fn samples(v: impl Fn(f64) -> f64, dt: f64, n: usize) -> Vec<[Vector3<f64>; 2]> {
+        (0..=n).map(|k| [Vector3::new(v(k as f64 * dt), 0.0, 0.0), Vector3::new(0.0, 0.0, -v(k as f64 * dt))]).collect()
+    }
+
+    #[test]
+    fn accelerations_difference_over_the_originals_interval() {
+        // A velocity that jumps by 1 m/s 0.013 s before the end of the step (more than two
+        // physics steps of 1/160 s back): neither a one-step difference nor a 0.01 s one sees
+        // it; a jump 0.008 s before the end (between one and two steps back) is seen, spread
+        // over the 0.01 s.
+        let dt = 1.0 / 160.0;
+        let end = 8.0 * dt;
+        let jump_at = |t0: f64| move |t: f64| if t >= t0 { 1.0 } else { 0.0 };
+        let a = block_accelerations(&samples(jump_at(end - 0.013), dt, 8), dt);
+        assert_eq!(a[0], Vector3::zeros());
+        let a = block_accelerations(&samples(jump_at(end - 0.008), dt, 8), dt);
+        // Linear interpolation between the samples 1 and 2 steps back (0.4 of the way to 2).
+        assert!((a[0].x - 0.6 / ACCELERATION_INTERVAL).abs() < 1e-9, "{a:?}");
+        assert!((a[1].z + 0.6 / ACCELERATION_INTERVAL).abs() < 1e-9);
+        // A uniform acceleration comes out exact at any time step.
+        for dt in [1.0f64 / 160.0, 0.01, 1.0 / 240.0, 0.002] {
+            let n = (0.05 / dt).round() as usize;
+            let a = block_accelerations(&samples(|t| 3.0 * t, dt, n), dt);
+            assert!((a[0].x - 3.0).abs() < 1e-9, "dt {dt}: {a:?}");
+        }
+        // A control step shorter than the interval: the difference over the whole step.
+        let a = block_accelerations(&samples(|t| 2.0 * t, 0.004, 1), 0.004);
+        assert!((a[0].x - 2.0).abs() < 1e-9);
     }
 }

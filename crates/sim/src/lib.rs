@@ -35,7 +35,7 @@ pub mod tasks;
 pub mod trace;
 pub mod world;
 
-pub use env::{ACTION_STEP, EPISODE_STEPS, EnvConfig, PlayEnv, ResetVariant, StepResult, TaskStatus};
+pub use env::{ACCELERATION_INTERVAL, ACTION_STEP, EPISODE_STEPS, EnvConfig, PlayEnv, ResetVariant, StepResult, TaskStatus};
 pub use error::{Result, SimError};
 pub use layout::OBS_DIM;
 pub use tasks::Task;

@@ -9,11 +9,10 @@
 //! approaches and drifts away, and one that stalls just outside the radius.
 
 use anyhow::{Context as _, Result};
-use lfgp_learner_node::experiment::reset_variant;
 use lfgp_policy::PolicyActor;
 use lfgp_sim::layout::BLUE_REL_EE;
 use lfgp_sim::tasks::task_list;
-use lfgp_sim::{EnvConfig, PlayEnv, Task};
+use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, Task};
 
 const EPISODE_STEPS: u32 = 90;
 const SUCCESS_RADIUS: f32 = 0.015;
@@ -28,7 +27,7 @@ fn main() -> Result<()> {
     let mut env = PlayEnv::new(EnvConfig { tasks, episode_steps: EPISODE_STEPS, ..EnvConfig::default() }, 0)?;
     let mut holds = 0;
     for episode in 0..episodes {
-        let mut obs = env.reset(1000 + episode, reset_variant(Task::Reach));
+        let mut obs = env.reset(1000 + episode, ResetVariant::of_main_task(Task::Reach));
         let (mut closest, mut run, mut longest) = (f32::MAX, 0, 0);
         let mut trace = String::new();
         for step in 0..EPISODE_STEPS {

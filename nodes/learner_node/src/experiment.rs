@@ -81,11 +81,6 @@ pub struct RunSummary {
     pub stopped: bool,
 }
 
-/// The reset variant the main task trains from.
-pub fn reset_variant(main: Task) -> ResetVariant {
-    if main == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
-}
-
 /// The device named by the settings.
 pub fn device(s: &RunSettings) -> Result<Device> {
     let ordinal = match s.device.as_str() {
@@ -158,7 +153,7 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
             break;
         }
         let actor = PolicyActor::from_safetensors(&trainer.actor_safetensors()?, learned.len())?;
-        let mut obs = env.reset(s.seed.wrapping_mul(1_000_003).wrapping_add(episode), reset_variant(s.main));
+        let mut obs = env.reset(s.seed.wrapping_mul(1_000_003).wrapping_add(episode), ResetVariant::of_main_task(s.main));
         scheduler.begin_episode();
         episode_obs.clear();
         episode_actions.clear();

@@ -51,8 +51,18 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::int("checkpoint_every_updates", 10_000, "updates between run checkpoints on disk (0: only at the end)")
             .range(0.0, 9.0e15),
         ParamSpec::string_array("expert_bags", &[], "demonstration bags; empty: collect them with the scripted experts first"),
-        ParamSpec::int("expert_pairs_per_task", 800, "scripted collection: regular pairs per task").range(1.0, 1.0e9),
-        ParamSpec::int("expert_extra_final_pairs", 200, "scripted collection: extra final pairs per task").range(0.0, 1.0e9),
+        ParamSpec::int(
+            "expert_pairs_per_task",
+            800,
+            "regular expert pairs per task, collected and read; DAC and BC read the task list's length times this of the main task",
+        )
+        .range(1.0, 1.0e9),
+        ParamSpec::int(
+            "expert_extra_final_pairs",
+            200,
+            "extra final expert pairs per task, collected and read; DAC and BC read the task list's length times this of the main task",
+        )
+        .range(0.0, 1.0e9),
         ParamSpec::double("policy_lr", 1e-5, "policy heads' AdamW learning rate").range(0.0, 10.0),
         ParamSpec::double("critic_lr", 3e-4, "Q heads' and trunk's AdamW learning rate").range(0.0, 10.0),
         ParamSpec::double("alpha_lr", 3e-4, "temperatures' Adam learning rate").range(0.0, 10.0),
@@ -68,7 +78,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "clip the rewards (discriminator logits) to plus or minus this; 0: no clipping, as the reference",
         )
         .range(0.0, 1.0e6),
-        ParamSpec::double("expert_noise", 0.0, "scripted collection: standard deviation of the Gaussian noise on the experts' actions")
+        ParamSpec::double(
+            "expert_noise",
+            lfgp_expert::DEFAULT_NOISE as f64,
+            "scripted collection: standard deviation of the Gaussian noise on the experts' actions",
+        )
             .range(0.0, 2.0),
         ParamSpec::double(
             "expert_final_proportion",
@@ -76,6 +90,18 @@ pub fn param_specs() -> Vec<ParamSpec> {
             "share of each discriminator expert batch drawn from the final (success) transitions",
         )
         .range(0.0, 1.0),
+        ParamSpec::string(
+            "expert_sampling",
+            "final_biased",
+            "discriminator expert rows: final_biased (expert_final_proportion of them from final transitions, the reference) or uniform over each task's buffer (the paper's expert-sampling ablation)",
+        )
+        .choices(&["final_biased", "uniform"]),
+        ParamSpec::int(
+            "expert_subsample_every",
+            1,
+            "read every n-th step of each demonstration and its last (the paper's every-20th ablation); 1: every step",
+        )
+        .range(1.0, 1.0e6),
         ParamSpec::double("expert_sac_rate", 0.1, "initial share of expert rows in each SAC batch (it decays by 0.99999 per update)")
             .range(0.0, 1.0),
         ParamSpec::bool(
@@ -161,6 +187,8 @@ pub struct RunSettings {
     pub expert_extra_final_pairs: usize,
     /// Scripted collection action noise (standard deviation).
     pub expert_noise: f32,
+    /// Every n-th step of each demonstration is read (and its last); 1: all.
+    pub expert_subsample_every: usize,
     /// Output directory.
     pub out_dir: PathBuf,
     /// Actor namespaces (empty: own).
@@ -201,6 +229,7 @@ impl RunSettings {
             updates_per_step: p.double("updates_per_step"),
             replay_capacity: u("replay_capacity") as usize,
             final_proportion: p.double("expert_final_proportion"),
+            uniform_expert_sampling: p.string("expert_sampling") == "uniform",
             expert_rate: p.double("expert_sac_rate"),
             normalize_obs: p.bool("normalize_obs"),
             seed: u("seed"),
@@ -242,6 +271,7 @@ impl RunSettings {
             expert_pairs_per_task: u("expert_pairs_per_task") as usize,
             expert_extra_final_pairs: u("expert_extra_final_pairs") as usize,
             expert_noise: p.double("expert_noise") as f32,
+            expert_subsample_every: u("expert_subsample_every").max(1) as usize,
             out_dir: PathBuf::from(p.string("out_dir")),
             actors: p.string_array("actors"),
             threads: u("threads") as usize,

@@ -50,7 +50,7 @@ fn every_experiment_file_is_complete_and_valid() {
             assert_eq!(s.bc.lr, 1e-5, "{}", file.display());
             // The reference's expert sampling, and raw observations.
             assert_eq!((s.online.final_proportion, s.online.expert_rate, s.online.normalize_obs), (0.95, 0.1, false), "{}", file.display());
-            assert_eq!(s.expert_noise, 0.0, "{}: scripted collection without action noise", file.display());
+            assert_eq!(s.expert_noise, lfgp_expert::DEFAULT_NOISE, "{}: the collections' one noise level", file.display());
             assert_eq!(s.tasks.len(), if s.method.multitask() { lfgp_sim::tasks::task_list(s.main).len() } else { 1 });
         }
     }
@@ -135,4 +135,90 @@ fn bc_updates_lengthens_bc_runs_only() {
     assert_eq!(total("multitask_bc", 20_000), 20_000);
     assert_eq!(total("bc", 20_000), 20_000);
     assert_eq!(total("multitask_bc", 0), 70_000);
+}
+
+/// The ablation files layer over any experiment file and change only what their ablation is.
+#[test]
+fn ablation_files_change_only_their_ablations_settings() {
+    let resolve_with = |base: &str, ablation: &str| {
+        let (base, ablation) = (params_dir().join(base), params_dir().join("ablations").join(ablation));
+        let args = RosArgs::split([
+            "--ros-args".to_string(),
+            "--params-file".into(),
+            base.display().to_string(),
+            "--params-file".into(),
+            ablation.display().to_string(),
+        ])
+        .unwrap()
+        .1;
+        let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
+        RunSettings::from_params(&Params::resolve(param_specs(), &args, &identity).unwrap()).unwrap()
+    };
+    let plain = RunSettings::from_params(&resolve(&params_dir().join("stack_lfgp.yaml"), "learner", param_specs())).unwrap();
+    let pairs = |s: &RunSettings| (s.expert_pairs_per_task, s.expert_extra_final_pairs);
+    assert_eq!(pairs(&plain), (800, 200));
+    assert_eq!(pairs(&resolve_with("stack_lfgp.yaml", "half_data.yaml")), (400, 100));
+    assert_eq!(pairs(&resolve_with("stack_dac.yaml", "one_and_a_half_data.yaml")), (1200, 300));
+    assert_eq!(pairs(&resolve_with("stack_bc.yaml", "no_extra_finals.yaml")), (1000, 0));
+    let sub = resolve_with("stack_multitask_bc.yaml", "subsample_20.yaml");
+    assert_eq!((sub.expert_subsample_every, pairs(&sub)), (20, (800, 200)));
+    assert_eq!(plain.expert_subsample_every, 1);
+    let uniform = resolve_with("stack_dac.yaml", "uniform_expert_sampling.yaml");
+    assert!(uniform.online.uniform_expert_sampling && !plain.online.uniform_expert_sampling);
+    assert_eq!((uniform.online.expert_rate, plain.online.expert_rate), (0.0, 0.1));
+    // Nothing else moves.
+    let mut same = uniform.clone();
+    same.online.uniform_expert_sampling = false;
+    same.online.expert_rate = 0.1;
+    assert_eq!(format!("{:?}", same.online), format!("{:?}", resolve_with("stack_dac.yaml", "half_data.yaml").online));
+}
+
+/// Single-task baselines read as many main-task pairs as the multitask methods read in all.
+#[test]
+fn single_task_baselines_read_the_task_lists_total_of_the_main_task() {
+    for (task, tasks) in [("stack", 6), ("unstack_stack", 6), ("bring", 6), ("insert", 7)] {
+        for method in ["dac", "bc", "bc_early_stop"] {
+            let s =
+                RunSettings::from_params(&resolve(&params_dir().join(format!("{task}_{method}.yaml")), "learner", param_specs())).unwrap();
+            assert_eq!(lfgp_learner_node::experts::expert_shares(&s), vec![(800 * tasks, 200 * tasks)], "{task}_{method}");
+        }
+        let s = RunSettings::from_params(&resolve(&params_dir().join(format!("{task}_lfgp.yaml")), "learner", param_specs())).unwrap();
+        assert_eq!(lfgp_learner_node::experts::expert_shares(&s), vec![(800, 200); tasks], "{task}_lfgp");
+    }
+}
+
+/// One collection serves every method: a DAC run's collection holds the multitask share of
+/// every task and the task list's total of the main task; DAC reads that total, LfGP from the
+/// same bag the multitask share of each task.
+#[test]
+fn one_collection_gives_every_method_its_share() {
+    let scratch = lfgp_test_support::scratch("fair-data");
+    let out = scratch.path().join("dac");
+    let file = scratch.path().join("dac.yaml");
+    let text = format!(
+        "/**/learner:\n  ros__parameters:\n    method: dac\n    main_task: reach\n    expert_pairs_per_task: 6\n    expert_extra_final_pairs: 2\n    out_dir: {}\n",
+        out.display()
+    );
+    std::fs::write(&file, text).unwrap();
+    let dac = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let bags = lfgp_learner_node::experts::expert_bags(&dac, &stop).unwrap();
+    let tasks = lfgp_sim::tasks::task_list(lfgp_sim::Task::Reach);
+    let data = lfgp_bags::read_expert_buffers(&bags).unwrap();
+    for task in &tasks {
+        let buffer = data.task(task.name()).unwrap();
+        let share = if *task == lfgp_sim::Task::Reach { tasks.len() } else { 1 };
+        assert_eq!(buffer.len(), (6 + 2) * share, "{task}: collected");
+        assert_eq!(buffer.protocol_share(6 * share, 2 * share).buffer, *buffer, "{task}: read back whole at its own share");
+    }
+    let read = lfgp_learner_node::experts::load_expert_buffers(&dac, &bags).unwrap();
+    assert_eq!((read.tasks(), read.transitions()), (1, (6 + 2) * tasks.len()));
+    let mut lfgp = dac.clone();
+    lfgp.method = lfgp_learner::trainer::Method::Lfgp;
+    lfgp.tasks = tasks.clone();
+    let read = lfgp_learner_node::experts::load_expert_buffers(&lfgp, &bags).unwrap();
+    assert_eq!(read.tasks(), tasks.len());
+    for (i, task) in tasks.iter().enumerate() {
+        assert_eq!(read.task(i).len(), 6 + 2, "{task}");
+    }
 }

@@ -35,6 +35,11 @@ pub struct LaunchArgs {
     /// Override the launch mode (in_process or processes).
     #[arg(long)]
     pub mode: Option<String>,
+    /// Run the experiment once per seed, e.g. `--seeds 1,2,3`, each into `<out_dir>/seed_<k>`
+    /// with its own expert collection, then report them together (figure4.png, summary.csv,
+    /// summary.md in out_dir); overrides the launch section's `seeds`.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Vec<u64>,
 }
 
 /// The `launch` section's parameters.
@@ -55,6 +60,18 @@ pub fn launch_specs() -> Vec<ParamSpec> {
         ),
         ParamSpec::double("timeout_s", 0.0, "processes mode: stop everything after this long (0: when the learner finishes)")
             .range(0.0, 1.0e9),
+        ParamSpec::int_array(
+            "seeds",
+            &[],
+            "run the experiment once per seed, each into out_dir/seed_<k>, and report them together (empty: once, with the learner's seed)",
+        )
+        .range(0.0, 9.0e15),
+        ParamSpec::int(
+            "parallel_runs",
+            0,
+            "with seeds: runs at once (0: in process as many as the CPUs hold runs of the learner's threads, processes mode one)",
+        )
+        .range(0.0, 256.0),
     ]
 }
 
@@ -108,6 +125,15 @@ pub fn run(mut args: LaunchArgs, ros_args: RosArgs) -> Result<ExitCode> {
         settings.out_dir = out.clone();
     }
     let mode = args.mode.clone().unwrap_or_else(|| launch.string("mode"));
+    let seeds: Vec<u64> =
+        if args.seeds.is_empty() { launch.int_array("seeds").into_iter().map(|s| s as u64).collect() } else { args.seeds.clone() };
+    if !seeds.is_empty() {
+        if !matches!(mode.as_str(), "in_process" | "processes") {
+            bail!("--mode must be in_process or processes, not {mode:?}");
+        }
+        let parallel = crate::launch_seeds::parallel_runs(launch.int("parallel_runs"), &mode, settings.threads, seeds.len());
+        return crate::launch_seeds::run_seeds(&file_path, &mode, &settings, &seeds, parallel, &ros_args);
+    }
     let methods = launch.string_array("methods");
     match mode.as_str() {
         "in_process" if !methods.is_empty() => several(&args, &settings, &methods, &ros_args),
@@ -271,7 +297,7 @@ fn processes(args: &LaunchArgs, s: &RunSettings, launch: &Params, ros_args: &Ros
         }
         cmd.spawn().with_context(|| format!("cannot start lfgp {what} in {ns}"))
     };
-    let variant = if s.main == lfgp_sim::Task::UnstackStack { "unstack_stack" } else { "" };
+    let variant = lfgp_sim::ResetVariant::of_main_task(s.main).name();
     for (i, ns) in namespaces.iter().enumerate() {
         let cpu = (!cpus.is_empty()).then(|| cpus[i % cpus.len()]);
         if let Some(cpu) = cpu {

@@ -8,6 +8,7 @@ mod bag_play;
 mod bag_record;
 mod bag_types;
 mod bench_dds;
+mod bench_experts;
 mod bench_learner;
 mod bench_loop;
 mod bench_sim;
@@ -16,8 +17,10 @@ mod driver_check;
 mod eval;
 mod expert;
 mod launch;
+mod launch_seeds;
 mod learn;
 mod policy;
+mod report;
 mod toy;
 
 use clap::{Parser, Subcommand};
@@ -70,6 +73,9 @@ enum Command {
     /// Evaluate a saved actor under the reference protocol (50 deterministic episodes per task,
     /// ending at success); table, eval.csv and learning-curve PNGs.
     Eval(eval::EvalArgs),
+    /// Compare finished runs as the paper does: figure4.png (main-task success, mean ± std over
+    /// seeds, a panel per main task), summary.csv (one row per run) and summary.md.
+    Report(report::ReportArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -93,6 +99,8 @@ enum Bench {
     Sim(bench_sim::SimBenchArgs),
     /// Bag recording and reading speed.
     Bag(bag::BagBenchArgs),
+    /// Success rate of every scripted expert at an action-noise level.
+    Experts(bench_experts::ExpertBenchArgs),
     /// Learner updates per second (LfGP or DAC, paper size), optionally against PyTorch.
     Learner(bench_learner::LearnerBenchArgs),
     /// Simulator and policy node in lockstep over DDS on loopback: control steps per second.
@@ -112,6 +120,7 @@ fn main() -> ExitCode {
         Command::Bench(Bench::Dds(args)) => bench_dds::run(args, ros_args),
         Command::Bench(Bench::Sim(args)) => bench_sim::run(args),
         Command::Bench(Bench::Bag(args)) => bag::bench(args),
+        Command::Bench(Bench::Experts(args)) => bench_experts::run(args),
         Command::Bench(Bench::Learner(args)) => bench_learner::run(args),
         Command::Bag(command) => bag::run(command, ros_args),
         Command::Sim { action: None } => lfgp_sim_node::run(ros_args).map(|()| ExitCode::SUCCESS),
@@ -124,6 +133,7 @@ fn main() -> ExitCode {
         Command::Learn => learn::run(ros_args),
         Command::Launch(args) => launch::run(args, ros_args),
         Command::Eval(args) => eval::run(args),
+        Command::Report(args) => report::run(args),
         Command::Bench(Bench::Loop(args)) => bench_loop::run(args, ros_args),
     };
     match result {

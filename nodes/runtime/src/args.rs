@@ -166,6 +166,19 @@ impl RosArgs {
     pub fn special<'a>(&'a self, node_name: &'a str, keys: &'a [&'a str]) -> Option<&'a str> {
         self.remaps_for(node_name).filter(|r| keys.contains(&r.from.as_str())).last().map(|r| r.to.as_str())
     }
+
+    /// The parameter overrides and files as command-line words (`-p [node:]name:=value`,
+    /// `--params-file FILE`), in order, to hand on to a child process after `--ros-args`.
+    pub fn param_args(&self) -> Vec<String> {
+        self.params
+            .iter()
+            .flat_map(|p| match p {
+                ParamSource::Override { node: Some(node), name, value } => ["-p".to_string(), format!("{node}:{name}:={value}")],
+                ParamSource::Override { node: None, name, value } => ["-p".to_string(), format!("{name}:={value}")],
+                ParamSource::File(path) => ["--params-file".to_string(), path.display().to_string()],
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -214,5 +227,14 @@ mod tests {
             let err = RosArgs::split(args).unwrap_err().to_string();
             assert!(err.contains(needle), "{err}");
         }
+    }
+
+    #[test]
+    fn param_args_give_back_the_overrides_in_order() {
+        let words = ["--ros-args", "-p", "seed:=3", "--params-file", "a.yaml", "-p", "launch:seeds:=[1, 2]", "-r", "__ns:=/x"];
+        let (_, ros) = RosArgs::split(words).unwrap();
+        assert_eq!(ros.param_args(), ["-p", "seed:=3", "--params-file", "a.yaml", "-p", "launch:seeds:=[1, 2]"]);
+        let (_, again) = RosArgs::split(std::iter::once("--ros-args".to_string()).chain(ros.param_args())).unwrap();
+        assert_eq!(again.params, ros.params);
     }
 }

@@ -179,6 +179,10 @@ impl ParamSpec {
     pub fn string(name: &str, default: &str, description: &str) -> ParamSpec {
         Self::new(name, ParamValue::String(default.into()), description)
     }
+    /// An `integer[]` parameter.
+    pub fn int_array(name: &str, default: &[i64], description: &str) -> ParamSpec {
+        Self::new(name, ParamValue::IntArray(default.to_vec()), description)
+    }
     /// A `double[]` parameter.
     pub fn double_array(name: &str, default: &[f64], description: &str) -> ParamSpec {
         Self::new(name, ParamValue::DoubleArray(default.to_vec()), description)
@@ -406,6 +410,13 @@ impl Params {
         match self.get(name) {
             ParamValue::StringArray(v) => v,
             other => panic!("parameter '{name}' is {}, not string array", other.type_name()),
+        }
+    }
+    /// A declared `integer[]`.
+    pub fn int_array(&self, name: &str) -> Vec<i64> {
+        match self.get(name) {
+            ParamValue::IntArray(v) => v,
+            other => panic!("parameter '{name}' is {}, not integer array", other.type_name()),
         }
     }
     /// A declared `double[]`.

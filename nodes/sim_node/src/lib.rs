@@ -30,7 +30,12 @@ use std::time::{Duration, Instant};
 pub fn param_specs() -> Vec<ParamSpec> {
     vec![
         ParamSpec::int("seed", 0, "seed of the first episode; episode k is reset with seed + k").range(0.0, 9.0e15),
-        ParamSpec::string("variant", "", "reset variant of automatic resets").choices(&["", "unstack_stack"]),
+        ParamSpec::string(
+            "variant",
+            "auto",
+            "reset variant of automatic resets; auto: the main task's (unstack_stack for Unstack-Stack, else the default)",
+        )
+        .choices(&["auto", "", "unstack_stack"]),
         ParamSpec::string("main_task", "stack", "main task whose task list is judged on task_status").choices(&main_task_names()),
         ParamSpec::string("mode", "lockstep", "lockstep: step when the matching command arrives; realtime: step at rate_hz")
             .choices(&["lockstep", "realtime"]),
@@ -44,6 +49,17 @@ pub fn param_specs() -> Vec<ParamSpec> {
             .range(0.1, 1000.0),
         ParamSpec::bool("publish_clock", false, "publish /clock with the simulation time and stamp everything with it"),
     ]
+}
+
+/// The variant of automatic resets the parameters ask for: `variant`, where `auto` (the
+/// default) is the main task's own, so a node started from any `params/unstack_stack_*.yaml`
+/// resets green on blue as the experiment's training and evaluation do.
+pub fn reset_variant(p: &lfgp_runtime::Params) -> anyhow::Result<ResetVariant> {
+    let main = Task::from_name(&p.string("main_task")).ok_or_else(|| anyhow::anyhow!("unknown main task"))?;
+    Ok(match p.string("variant").as_str() {
+        "auto" => ResetVariant::of_main_task(main),
+        name => ResetVariant::parse(name)?,
+    })
 }
 
 /// Runs the node until shutdown (SIGINT/SIGTERM) or `max_episodes`.
@@ -130,7 +146,7 @@ impl SimNode {
         let main = Task::from_name(&p.string("main_task")).ok_or_else(|| anyhow::anyhow!("unknown main task"))?;
         let cfg = EnvConfig { tasks: task_list(main), ..EnvConfig::default() };
         let seed = p.int("seed") as u64;
-        let variant = ResetVariant::parse(&p.string("variant"))?;
+        let variant = reset_variant(&p)?;
         let mut env = PlayEnv::new(cfg, seed)?;
         env.reset(seed, variant);
         let env_name = match p.string("env_name") {

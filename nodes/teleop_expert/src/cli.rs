@@ -28,14 +28,21 @@ pub struct ExpertArgs {
     /// Extra final pairs per task (reference protocol); default 20 % of --pairs-per-task.
     #[arg(long)]
     pub extra_final_pairs: Option<usize>,
+    /// Pairs of the main task (reference protocol), split like the other tasks'. Default for
+    /// the scripted experts: --pairs-per-task times the task list's length, what the
+    /// single-task baselines (DAC, BC) read, so one collection serves every method (the
+    /// multitask ones read the first --pairs-per-task of them); with --teleop, --pairs-per-task.
+    #[arg(long)]
+    pub main_task_pairs: Option<usize>,
     /// reference: reset between intentions, successful episodes only; free-play: tasks chained in long episodes.
     #[arg(long, default_value = "reference", value_parser = ["reference", "free-play"])]
     pub protocol: String,
     /// Steps per free-play episode.
     #[arg(long, default_value_t = lfgp_expert::guide::FREE_PLAY_EPISODE)]
     pub free_play_steps: u32,
-    /// Action noise of the experts (standard deviation, 0 for none).
-    #[arg(long, default_value_t = 0.0)]
+    /// Action noise of the scripted experts (standard deviation of a Gaussian on every action
+    /// component, 0 for none); the default stands in for the original's stochastic experts.
+    #[arg(long, default_value_t = lfgp_expert::DEFAULT_NOISE)]
     pub noise: f32,
     /// Seed of task draws, resets and expert noise.
     #[arg(long, default_value_t = 1)]
@@ -119,14 +126,32 @@ impl ExpertArgs {
     }
 
     /// The protocol with its sizes.
-    pub fn protocol(&self) -> Protocol {
-        match self.protocol.as_str() {
-            "reference" => {
-                let extra = self.extra_final_pairs.unwrap_or(self.pairs_per_task / 5);
-                Protocol::Reference { regular_pairs: self.pairs_per_task.saturating_sub(extra), extra_final_pairs: extra }
+    pub fn protocol(&self) -> Result<Protocol> {
+        if self.protocol != "reference" {
+            if self.main_task_pairs.is_some() {
+                bail!("--main-task-pairs applies to the reference protocol only");
             }
-            _ => Protocol::FreePlay { pairs_per_task: self.pairs_per_task, episode_steps: self.free_play_steps },
+            return Ok(Protocol::FreePlay { pairs_per_task: self.pairs_per_task, episode_steps: self.free_play_steps });
         }
+        let extra = self.extra_final_pairs.unwrap_or(self.pairs_per_task / 5);
+        if extra > self.pairs_per_task {
+            bail!("--extra-final-pairs ({extra}) exceeds --pairs-per-task ({})", self.pairs_per_task);
+        }
+        let regular = self.pairs_per_task - extra;
+        let main = self.main_task()?;
+        let main_pairs = match self.main_task_pairs {
+            Some(pairs) => pairs,
+            None if self.teleop => self.pairs_per_task,
+            None => self.pairs_per_task * lfgp_sim::tasks::task_list(main).len(),
+        };
+        // The main task's pairs split in the other tasks' proportion (extra / pairs).
+        let main_extra =
+            if self.pairs_per_task == 0 { 0 } else { (main_pairs as u128 * extra as u128 / self.pairs_per_task as u128) as usize };
+        Ok(Protocol::Reference {
+            regular_pairs: regular,
+            extra_final_pairs: extra,
+            main_task_pairs: Some((main_pairs - main_extra, main_extra)),
+        })
     }
 
     /// The tasks `--tasks` names (empty: all of the main task's list); only with `--teleop`.
@@ -178,7 +203,7 @@ pub fn run(args: &ExpertArgs, ros_args: RosArgs) -> Result<CollectionSummary> {
     let mut demonstrator = args.demonstrator()?;
     let stop = stop_on_signals()?;
     let collection =
-        Collection { main, protocol: args.protocol(), out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
+        Collection { main, protocol: args.protocol()?, out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
     let summary = if args.teleop && args.live {
         crate::teleop::teleop_live(&collection, options, ros_args, live, &prompted)?
     } else if args.teleop {

@@ -256,6 +256,12 @@ impl Expert for NoisyExpert {
     }
 }
 
+/// The collections' default action noise (standard deviation of the Gaussian on every action
+/// component). The original experts were stochastic policies, sampled while collecting; this
+/// level was chosen with `lfgp bench experts` before any comparison ran (see
+/// `docs/experiments/expert-noise.md`): the largest tried at which every expert keeps its success.
+pub const DEFAULT_NOISE: f32 = 0.05;
+
 /// The scripted expert for `task`, with Gaussian action noise of standard deviation `noise`
 /// (action units; 0 for none) drawn from a generator seeded with `seed`.
 pub fn expert_for(task: Task, noise: f32, seed: u64) -> Box<dyn Expert> {

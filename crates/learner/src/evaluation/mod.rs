@@ -138,7 +138,7 @@ impl EvalConfig {
 
     /// How evaluation episodes reset: green on blue for Unstack-Stack, as in its training.
     pub fn reset_variant(&self) -> ResetVariant {
-        if self.main_task == Task::UnstackStack { ResetVariant::UnstackStack } else { ResetVariant::Default }
+        ResetVariant::of_main_task(self.main_task)
     }
 
     /// The simulator configuration of the evaluation episodes.
@@ -208,6 +208,15 @@ pub struct PlannedTask {
     pub env_index: usize,
     /// The policy head that acts.
     pub head: usize,
+}
+
+/// The evaluation seed of a run's evaluation number `index` (0 for its first), from the run's
+/// evaluation seed `base`: every evaluation of a run starts from new states, as the original's
+/// evaluation environment drew them (one environment stepping on through the run's
+/// evaluations), and the same run evaluates the same states again when it is repeated or
+/// resumed. Index 0 is `base` itself.
+pub fn evaluation_seed(base: u64, index: u64) -> u64 {
+    base.wrapping_add(index.wrapping_mul(0x9e37_79b9_7f4a_7c15))
 }
 
 /// The reset seed of evaluation episode `episode` of the task at `task_index` in the main task's

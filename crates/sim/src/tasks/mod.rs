@@ -96,7 +96,8 @@ pub struct StepFacts {
     pub action: [f32; 4],
     /// Contacts at the end of the step.
     pub contacts: Contacts,
-    /// Blue cube linear acceleration, one-physics-substep finite difference (m/s²).
+    /// Blue cube linear acceleration, a finite difference over the original's 0.01 s physics
+    /// step ([`crate::ACCELERATION_INTERVAL`]) (m/s²).
     pub blue_acc: [f32; 3],
     /// Green cube linear acceleration, same (m/s²).
     pub green_acc: [f32; 3],

@@ -114,6 +114,9 @@ fn guided_play_over_dds_records_labelled_commands_and_intentions() {
                 "reach",
                 "--pairs-per-task",
                 "5",
+                // As many main-task pairs as the others, not the single-task baselines' 5 × 5.
+                "--main-task-pairs",
+                "5",
                 "--seed",
                 "6",
                 "--out",

@@ -25,10 +25,15 @@ fn scripted_collection_records_labelled_per_task_data() {
     assert_eq!(data.tasks.keys().map(String::as_str).collect::<std::collections::BTreeSet<_>>(), expected.into_iter().collect());
     for (task, buffer) in &data.tasks {
         // 20 regular pairs (one or more successful episodes, the last cut at the limit) and 5
-        // extra final pairs, each its own one-transition run.
-        assert_eq!(buffer.len(), 25, "{task}");
-        assert!(buffer.final_indices().len() >= 5, "{task}: {} finals", buffer.final_indices().len());
-        assert!(buffer.is_final[20..].iter().all(|f| *f), "{task}: the extra pairs are final transitions");
+        // extra final pairs, each its own one-transition run; the main task five times as many
+        // (the single-task baselines' share: as many as the multitask methods get in all).
+        let (regular, extra) = if task == "reach" { (100, 25) } else { (20, 5) };
+        assert_eq!(buffer.len(), regular + extra, "{task}");
+        assert!(buffer.final_indices().len() >= extra, "{task}: {} finals", buffer.final_indices().len());
+        assert!(buffer.is_final[regular..].iter().all(|f| *f), "{task}: the extra pairs are final transitions");
+        // The multitask methods' share of it: the first 20 regular pairs and 5 extra finals.
+        let share = buffer.protocol_share(20, 5);
+        assert_eq!((share.regular, share.extra_finals, share.buffer.len()), (20, 5, 25), "{task}");
     }
     let check = wait_bounded(lfgp(0, &["bag", "check", out.to_str().unwrap()]).spawn().unwrap(), Duration::from_secs(30), "bag check");
     assert!(check.status.success(), "{:?}", text(&check));

@@ -93,3 +93,56 @@ fn an_experiment_runs_as_separate_processes_with_two_actors() {
     let streams = state["streams"].as_object().unwrap();
     assert!(streams.contains_key("/actor_1") && streams.contains_key("/actor_2"), "{streams:?}");
 }
+
+/// `--seeds`: one run per seed in its own directory (two at a time), each with its own expert
+/// collection, then the report of them all: summary.csv with one row per run, summary.md and
+/// figure4.png; `lfgp report` on the directory gives the same summary.
+#[test]
+fn seeds_run_in_their_own_directories_and_are_reported_together() {
+    let scratch = Scratch::new("launch-seeds");
+    let out = scratch.join("run");
+    let file = workspace().join("params/quickstart.yaml");
+    let mut args =
+        vec!["launch".to_string(), file.display().to_string(), "--out".into(), out.display().to_string(), "--seeds".into(), "1,2".into()];
+    args.push("--ros-args".into());
+    args.extend(TINY.iter().map(|s| s.to_string()));
+    let child = lfgp(0, &args.iter().map(String::as_str).collect::<Vec<_>>()).spawn().unwrap();
+    let output = wait_bounded(child, Duration::from_secs(600), "lfgp launch --seeds");
+    let (stdout, stderr) = text(&output);
+    assert!(output.status.success(), "{stdout}\n{stderr}");
+    let last = stdout.lines().last().unwrap_or_default();
+    assert!(last.starts_with("launch seeds=1,2 failed=0 ") && last.contains("reach:lfgp_wrs=") && last.contains("(n=2)"), "{last}");
+    for seed in [1, 2] {
+        let dir = out.join(format!("seed_{seed}"));
+        // The quick start's LfGP acts with the wrs scheduler: its runs are labelled as
+        // params/<task>_lfgp_wrs.yaml's would be.
+        for (method, label) in [("lfgp", "lfgp_wrs"), ("multitask_bc", "multitask_bc")] {
+            let info: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(dir.join(method).join("run.json")).unwrap()).unwrap();
+            assert_eq!((info["seed"].as_u64(), info["method"].as_str()), (Some(seed), Some(label)));
+            assert!(dir.join(method).join("eval.csv").is_file());
+        }
+        assert!(dir.join("expert_bag/metadata.yaml").is_file());
+        assert!(std::fs::read_to_string(dir.join("launch.log")).unwrap().contains("launch main_task=reach"));
+    }
+    let bag = |seed: u64| lfgp_bags::read_expert_buffers(&[out.join(format!("seed_{seed}/expert_bag"))]).unwrap();
+    assert_ne!(bag(1).task("reach").unwrap().actions, bag(2).task("reach").unwrap().actions, "each seed collects its own data");
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let lines: Vec<&str> = summary.lines().collect();
+    assert_eq!(lines[0], "main_task,method,seed,env_steps,updates,success_rate");
+    assert_eq!(lines.len(), 1 + 4, "{summary}");
+    assert!(lines[1].starts_with("reach,lfgp_wrs,1,400,") && lines[3].starts_with("reach,multitask_bc,1,"), "{summary}");
+    assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("| reach | lfgp_wrs | 1, 2 | "));
+    assert!(out.join("figure4.png").is_file());
+    // The report command alone, on the same directory, into another.
+    let again = scratch.join("again");
+    let output = lfgp(0, &["report", &out.display().to_string(), "--out", &again.display().to_string()]).output().unwrap();
+    assert!(output.status.success(), "{}", text(&output).1);
+    assert_eq!(std::fs::read_to_string(again.join("summary.csv")).unwrap(), summary);
+    assert!(text(&output).0.lines().last().unwrap().starts_with("report runs=4 "));
+    // A directory without runs is an error that says what a run directory holds.
+    let empty = scratch.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let output = lfgp(0, &["report", &empty.display().to_string()]).output().unwrap();
+    assert!(!output.status.success() && text(&output).1.contains("run.json"), "{}", text(&output).1);
+}

@@ -47,9 +47,9 @@ pub struct Board {
 
 impl Board {
     pub(super) fn new(main: Task, protocol: &Protocol, env_tasks: Vec<Task>, prompted: &[Task]) -> Board {
-        let (limit, targets) = match *protocol {
-            Protocol::Reference { regular_pairs, extra_final_pairs } => (reference_episode_steps(main), (regular_pairs, extra_final_pairs)),
-            Protocol::FreePlay { pairs_per_task, episode_steps } => (episode_steps, (pairs_per_task, 0)),
+        let limit = match *protocol {
+            Protocol::Reference { .. } => reference_episode_steps(main),
+            Protocol::FreePlay { episode_steps, .. } => episode_steps,
         };
         Board {
             main,
@@ -67,7 +67,7 @@ impl Board {
             last_result: "-".into(),
             notice: String::new(),
             kept_episodes: 0,
-            kept: prompted.iter().map(|t| (*t, (0, 0), targets)).collect(),
+            kept: prompted.iter().map(|t| (*t, (0, 0), protocol.reference_targets(main, *t))).collect(),
         }
     }
 

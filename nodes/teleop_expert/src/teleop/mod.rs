@@ -354,7 +354,7 @@ mod tests {
 
     #[test]
     fn the_screen_shows_prompt_clock_success_and_fits_80_by_24() {
-        let protocol = Protocol::Reference { regular_pairs: 80, extra_final_pairs: 20 };
+        let protocol = Protocol::Reference { regular_pairs: 80, extra_final_pairs: 20, main_task_pairs: None };
         let env_tasks = lfgp_sim::tasks::task_list(Task::Stack);
         let mut board = Board::new(Task::Stack, &protocol, env_tasks.clone(), &[Task::CloseGripper]);
         board.episodes = 3;
@@ -377,7 +377,7 @@ mod tests {
 
     #[test]
     fn episode_results_say_what_was_kept() {
-        let protocol = Protocol::Reference { regular_pairs: 80, extra_final_pairs: 20 };
+        let protocol = Protocol::Reference { regular_pairs: 80, extra_final_pairs: 20, main_task_pairs: None };
         let tasks = vec![Task::CloseGripper];
         let mut board = Board::new(Task::Stack, &protocol, lfgp_sim::tasks::task_list(Task::Stack), &tasks);
         board.episodes = 1;

@@ -1,0 +1,176 @@
+//! Methods compared over seeds, like the paper's Figure 4: one panel per main task, the main
+//! task's success rate of every method, the mean over seeds with a ±1 standard deviation band.
+//! The online methods (LfGP, DAC) are placed at the environment steps of each evaluation, the
+//! BC methods at their updates, as the paper plots them.
+
+use crate::curves::{PlotError, steps_label};
+use crate::font::{FONT, register_font};
+use lfgp_core::Task;
+use plotters::prelude::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One run's main-task success rate at each of its evaluations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunCurve {
+    /// The run's main task (its panel).
+    pub main_task: Task,
+    /// The method as the parameter files name it (`lfgp`, `dac`, `multitask_bc`, `bc`, ...).
+    pub method: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// (x, success rate): x is env steps for online methods, updates for BC.
+    pub points: Vec<(u64, f64)>,
+}
+
+/// Mean and population standard deviation (numpy's default, as the paper's plots use).
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt())
+}
+
+/// One method's curve on a panel: (x, mean, std, runs) at every x some seed was evaluated at.
+pub fn method_curve(runs: &[&RunCurve]) -> Vec<(u64, f64, f64, usize)> {
+    let mut at: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    for run in runs {
+        for &(x, rate) in &run.points {
+            at.entry(x).or_default().push(rate);
+        }
+    }
+    at.into_iter()
+        .map(|(x, rates)| {
+            let (mean, std) = mean_std(&rates);
+            (x, mean, std, rates.len())
+        })
+        .collect()
+}
+
+/// The colour of a method: the same in every panel and picture.
+fn colour(method: &str) -> RGBColor {
+    match method {
+        "lfgp" => RGBColor(214, 39, 40),
+        "dac" => RGBColor(31, 119, 180),
+        "multitask_bc" => RGBColor(44, 160, 44),
+        "bc" => RGBColor(255, 127, 14),
+        "bc_early_stop" => RGBColor(148, 103, 189),
+        "lfgp_wrs" => RGBColor(140, 86, 75),
+        "lfgp_learned" => RGBColor(227, 119, 194),
+        "lfgp_no_sched" => RGBColor(127, 127, 127),
+        _ => RGBColor(23, 190, 207),
+    }
+}
+
+/// Writes the comparison as a PNG: a panel per main task of `runs` (in the task vocabulary's
+/// order), a line per method with its ±1 std band over the seeds, each method's number of seeds
+/// in the legend.
+pub fn plot_comparison(runs: &[RunCurve], path: &Path) -> Result<(), PlotError> {
+    let plot_error = |message: String| PlotError { path: path.to_path_buf(), message };
+    if runs.iter().all(|r| r.points.is_empty()) {
+        return Err(plot_error("no evaluations to plot".into()));
+    }
+    register_font().map_err(plot_error)?;
+    let tasks: Vec<Task> = Task::ALL.into_iter().filter(|t| runs.iter().any(|r| r.main_task == *t)).collect();
+    let (cols, rows) = match tasks.len() {
+        1 => (1, 1),
+        2 => (2, 1),
+        3 | 4 => (2, 2),
+        n => (3, n.div_ceil(3)),
+    };
+    let size = (if cols == 1 { 1000 } else { 760 * cols as u32 }, 560 * rows as u32);
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE)?;
+        let areas = root.split_evenly((rows, cols));
+        for (task, area) in tasks.iter().zip(areas.iter()) {
+            let mut methods: Vec<&str> = runs.iter().filter(|r| r.main_task == *task).map(|r| r.method.as_str()).collect();
+            methods.sort_unstable();
+            methods.dedup();
+            let max_x = runs.iter().filter(|r| r.main_task == *task).flat_map(|r| r.points.iter().map(|p| p.0)).max().unwrap_or(1).max(1);
+            let mut chart = ChartBuilder::on(area)
+                .caption(format!("{task}: main-task success rate"), (FONT, 22))
+                .margin(16)
+                .x_label_area_size(48)
+                .y_label_area_size(56)
+                .build_cartesian_2d(0.0..max_x as f64 * 1.03, 0.0..1.02)?;
+            chart
+                .configure_mesh()
+                .x_desc("env steps (LfGP, DAC) · updates (BC)")
+                .y_desc("success rate")
+                .x_label_formatter(&|x| steps_label(*x))
+                .y_label_formatter(&|y| format!("{y:.1}"))
+                .label_style((FONT, 14))
+                .axis_desc_style((FONT, 16))
+                .light_line_style(WHITE.mix(0.0))
+                .draw()?;
+            for method in methods {
+                let of_method: Vec<&RunCurve> = runs.iter().filter(|r| r.main_task == *task && r.method == method).collect();
+                let curve = method_curve(&of_method);
+                let c = colour(method);
+                if curve.iter().any(|p| p.2 > 0.0) {
+                    let upper = curve.iter().map(|&(x, m, s, _)| (x as f64, (m + s).min(1.0)));
+                    let lower = curve.iter().rev().map(|&(x, m, s, _)| (x as f64, (m - s).max(0.0)));
+                    chart.draw_series(std::iter::once(Polygon::new(upper.chain(lower).collect::<Vec<_>>(), c.mix(0.18).filled())))?;
+                }
+                let style = c.stroke_width(3);
+                let seeds = of_method.len();
+                chart
+                    .draw_series(LineSeries::new(curve.iter().map(|&(x, m, _, _)| (x as f64, m)), style))?
+                    .label(format!("{method} ({seeds} seed{})", if seeds == 1 { "" } else { "s" }))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+                chart.draw_series(curve.iter().map(|&(x, m, _, _)| Circle::new((x as f64, m), 4, c.filled())))?;
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .label_font((FONT, 14))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK.mix(0.4))
+                .draw()?;
+        }
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| plot_error(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(method: &str, seed: u64, points: &[(u64, f64)]) -> RunCurve {
+        RunCurve { main_task: Task::Stack, method: method.into(), seed, points: points.to_vec() }
+    }
+
+    #[test]
+    fn curves_are_the_mean_and_population_std_over_seeds() {
+        let a = run("lfgp", 1, &[(0, 0.0), (100, 0.5)]);
+        let b = run("lfgp", 2, &[(0, 0.2), (100, 0.9), (200, 1.0)]);
+        let curve = method_curve(&[&a, &b]);
+        assert_eq!(curve.len(), 3);
+        assert_eq!(curve[0].0, 0);
+        assert!((curve[0].1 - 0.1).abs() < 1e-12 && (curve[0].2 - 0.1).abs() < 1e-12);
+        assert!((curve[1].1 - 0.7).abs() < 1e-12 && (curve[1].2 - 0.2).abs() < 1e-12);
+        assert_eq!((curve[2].1, curve[2].2, curve[2].3), (1.0, 0.0, 1), "a point only one seed reached");
+        assert!(mean_std(&[]).0.is_nan());
+    }
+
+    #[test]
+    fn comparison_png_has_a_panel_per_main_task() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("figure4.png");
+        let mut runs =
+            vec![run("lfgp", 1, &[(0, 0.0), (1000, 0.6)]), run("lfgp", 2, &[(0, 0.1), (1000, 0.8)]), run("bc", 1, &[(500, 0.3)])];
+        runs.push(RunCurve { main_task: Task::Insert, ..run("dac", 1, &[(0, 0.0), (1000, 0.1)]) });
+        plot_comparison(&runs, &path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        // Two panels side by side: 1520 × 560 pixels (the PNG header's width and height).
+        assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 1520);
+        assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 560);
+        assert!(plot_comparison(&[run("lfgp", 1, &[])], &path).is_err());
+    }
+}
