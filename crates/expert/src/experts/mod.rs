@@ -259,7 +259,8 @@ impl Expert for NoisyExpert {
 /// The collections' default action noise (standard deviation of the Gaussian on every action
 /// component). The original experts were stochastic policies, sampled while collecting; this
 /// level was chosen with `lfgp bench experts` before any comparison ran (see
-/// `docs/experiments/expert-noise.md`): the largest tried at which every expert keeps its success.
+/// `docs/experiments/expert-noise.md`): the largest tried (0, 0.02, 0.05, 0.1) at which every
+/// expert still succeeds in at least 80 % of its episodes (Insert: 0.81 at 0.05, 0.44 at 0.1).
 pub const DEFAULT_NOISE: f32 = 0.05;
 
 /// The scripted expert for `task`, with Gaussian action noise of standard deviation `noise`
