@@ -14,6 +14,8 @@
 //!   bytes per transition at 360-step episodes) and the uniform, 0.95-final-biased and
 //!   expert-mixed SAC samplers into plain `f32` batches.
 //! - [`bc`]: multitask BC, single-task BC and BC with early stopping.
+//! - [`cost`]: the matmul work (multiply-adds) of one LfGP, DAC or multitask BC update, counted
+//!   from the layer sizes.
 //! - [`six_state`]: the paper's six-state toy MDP (`lfgp toy six-state`).
 //! - [`evaluation`]: the reference evaluation protocol in the in-process simulator (50
 //!   deterministic episodes per task, ending at success), `eval.csv` and learning-curve PNGs.
@@ -41,6 +43,7 @@ pub use optimizer::{Adam, AdamConfig, StepReport, hard_update, polyak_update};
 pub use sac::{ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState, actor_losses, check_batch, critic_loss};
 
 pub mod bc;
+pub mod cost;
 pub mod evaluation;
 pub mod replay;
 pub mod six_state;

@@ -27,7 +27,10 @@ pub use actor::{ActorLayout, PolicyActor, check_single_task_scheduler};
 pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
 pub use dac_nets::{DacNets, DacNetsConfig};
 pub use device::select_device;
-pub use layers::{Activation, HostFloat, HostMat, Linear, Mlp, Weights, add_row, host_matmul, mul_row, tanh, tanh_f32_in_place};
+pub use layers::{
+    Activation, HostFloat, HostMat, Linear, Mlp, Weights, add_row, host_matmul, mul_row, multiply_adds_on_this_thread, tanh,
+    tanh_f32_in_place,
+};
 pub use main_task_reward::MainTaskReward;
 pub use noise::{Noise, NoiseState};
 pub use obs_norm::ObsNormalizer;

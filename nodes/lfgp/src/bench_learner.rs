@@ -1,7 +1,10 @@
 //! `lfgp bench learner`: full learner updates per second at the paper's size (batch 256, 6 tasks,
-//! 256 units, discriminator with gradient penalty), on the CPU at one thread by default, and with
-//! `--vs-torch` the same update in PyTorch (bench/torch_learner.py, embedded in the binary) run
-//! back to back, rounds alternating, reported as the ratio candle / PyTorch.
+//! 256 units, discriminator with gradient penalty) or the sizes given, on the CPU at one thread by
+//! default (or on CUDA), and with `--vs-torch` the same update in PyTorch (bench/torch_learner.py,
+//! embedded in the binary) run back to back, rounds alternating, reported as the ratio
+//! candle / PyTorch. Every run also prints its distance to the machine's limit: the update's
+//! matmul work counted from the layer sizes ([`lfgp_learner::cost`]), the rate achieved, and a
+//! fixed reference timed in the same run (a 256×256×256 f32 matrix product on the same threads).
 
 use anyhow::{Context, Result, bail};
 use candle_core::{DType, Device, Tensor};
@@ -43,6 +46,43 @@ pub struct LearnerBenchArgs {
     /// Batch rows of the SAC batch and of every discriminator batch.
     #[arg(long, default_value_t = 256)]
     batch: usize,
+    /// Hidden width of the actor-critic (trunk, heads; DAC's networks).
+    #[arg(long, default_value_t = 256)]
+    hidden: usize,
+    /// Hidden width of the discriminator.
+    #[arg(long, default_value_t = 256)]
+    disc_hidden: usize,
+    /// `cpu`, or `cuda` / `cuda:N` (a build with `--features cuda`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+impl LearnerBenchArgs {
+    fn device(&self) -> Result<Device> {
+        let ordinal = match self.device.as_str() {
+            "cpu" => None,
+            "cuda" => Some(0),
+            other => match other.strip_prefix("cuda:").and_then(|i| i.parse().ok()) {
+                Some(i) => Some(i),
+                None => bail!("--device must be cpu, cuda or cuda:N, not {other:?}"),
+            },
+        };
+        lfgp_policy::select_device(ordinal).with_context(|| format!("cannot open device {}", self.device))
+    }
+
+    fn sizes(&self, tasks: usize) -> NetworkSizes {
+        NetworkSizes { tasks, hidden: self.hidden, disc_hidden: self.disc_hidden, ..NetworkSizes::default() }
+    }
+
+    /// Multiply-adds of one update of the measured method.
+    fn multiply_adds(&self) -> u64 {
+        use lfgp_learner::cost;
+        match self.method {
+            Method::Lfgp => cost::lfgp_update_multiply_adds(&self.sizes(6), self.batch),
+            Method::Dac => cost::dac_update_multiply_adds(&self.sizes(1), self.batch),
+            Method::Bc => cost::multitask_bc_update_multiply_adds(&self.sizes(6), self.batch),
+        }
+    }
 }
 
 /// The update measured.
@@ -66,14 +106,13 @@ impl Method {
     }
 }
 
-fn random_batches(sizes: &NetworkSizes, tasks: usize, rows: usize) -> Result<(SacBatch, DiscBatch)> {
-    let dev = Device::Cpu;
+fn random_batches(sizes: &NetworkSizes, tasks: usize, rows: usize, dev: &Device) -> Result<(SacBatch, DiscBatch)> {
     let mut g = Noise::from_seed(99);
     let obs = |g: &mut Noise| -> Result<Tensor> {
-        let o = g.normal((rows, sizes.obs_dim - 1), DType::F32, &dev)?;
-        Ok(Tensor::cat(&[o, Tensor::zeros((rows, 1), DType::F32, &dev)?], 1)?)
+        let o = g.normal((rows, sizes.obs_dim - 1), DType::F32, dev)?;
+        Ok(Tensor::cat(&[o, Tensor::zeros((rows, 1), DType::F32, dev)?], 1)?)
     };
-    let act = |g: &mut Noise| -> Result<Tensor> { Ok(g.uniform((rows, sizes.action_dim), DType::F32, &dev)?.affine(2.0, -1.0)?) };
+    let act = |g: &mut Noise| -> Result<Tensor> { Ok(g.uniform((rows, sizes.action_dim), DType::F32, dev)?.affine(2.0, -1.0)?) };
     let sac = SacBatch { obs: obs(&mut g)?, action: act(&mut g)?, next_obs: obs(&mut g)? };
     let disc = DiscBatch {
         policy_obs: obs(&mut g)?,
@@ -86,17 +125,19 @@ fn random_batches(sizes: &NetworkSizes, tasks: usize, rows: usize) -> Result<(Sa
 
 /// Median seconds per full update and per discriminator step alone, over `updates` timed
 /// updates each.
-fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize) -> Result<(f64, f64)> {
-    let sizes = NetworkSizes { tasks, ..NetworkSizes::default() };
-    let mut learner = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, &Device::Cpu)?;
-    let (sac, disc) = random_batches(&sizes, tasks, args.batch)?;
+fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device) -> Result<(f64, f64)> {
+    let sizes = args.sizes(tasks);
+    let mut learner = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, dev)?;
+    let (sac, disc) = random_batches(&sizes, tasks, args.batch, dev)?;
     for _ in 0..args.warmup {
         learner.update(&sac, &disc)?;
     }
+    dev.synchronize()?;
     let mut times = Vec::with_capacity(args.updates);
     for _ in 0..args.updates {
         let start = Instant::now();
         let m = learner.update(&sac, &disc)?;
+        dev.synchronize()?;
         times.push(start.elapsed().as_secs_f64());
         if !m.sac.critic_loss.is_finite() {
             bail!("the critic loss became {}", m.sac.critic_loss);
@@ -106,6 +147,7 @@ fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize) -> Res
     for _ in 0..args.updates {
         let start = Instant::now();
         learner.update_discriminator(&disc)?;
+        dev.synchronize()?;
         disc_times.push(start.elapsed().as_secs_f64());
     }
     Ok((median(&mut times), median(&mut disc_times)))
@@ -119,10 +161,10 @@ fn median(v: &mut [f64]) -> f64 {
 
 /// Median seconds per multitask BC update (6 tasks, `batch` rows each, sampled from expert
 /// buffers of random transitions).
-fn time_bc(args: &LearnerBenchArgs) -> Result<f64> {
+fn time_bc(args: &LearnerBenchArgs, dev: &Device) -> Result<f64> {
     use lfgp_learner::bc::{BcConfig, BcLearner};
     use lfgp_learner::replay::{ExpertBuffer, ExpertBuffers, ReplayBuffer};
-    let sizes = NetworkSizes::default();
+    let sizes = args.sizes(6);
     let mut g = Noise::from_seed(5);
     let mut buffers = Vec::new();
     for _ in 0..sizes.tasks {
@@ -136,19 +178,62 @@ fn time_bc(args: &LearnerBenchArgs) -> Result<f64> {
         buffers.push(ExpertBuffer::new(buffer));
     }
     let experts = ExpertBuffers::new(buffers)?;
-    let cfg = lfgp_policy::ActorCriticConfig::default();
-    let net = lfgp_policy::MultitaskActorCritic::new(cfg, g.rng(), DType::F32, &Device::Cpu)?;
+    let cfg = lfgp_policy::ActorCriticConfig { hidden: sizes.hidden, ..lfgp_policy::ActorCriticConfig::default() };
+    let net = lfgp_policy::MultitaskActorCritic::new(cfg, g.rng(), DType::F32, dev)?;
     let mut learner = BcLearner::new(net, BcConfig { batch_size: args.batch, ..BcConfig::default() })?;
     for _ in 0..args.warmup {
         learner.update(&experts, g.rng())?;
     }
+    dev.synchronize()?;
     let mut times = Vec::with_capacity(args.updates);
     for _ in 0..args.updates {
         let start = Instant::now();
         learner.update(&experts, g.rng())?;
+        dev.synchronize()?;
         times.push(start.elapsed().as_secs_f64());
     }
     Ok(median(&mut times))
+}
+
+/// Side of the reference matrix product.
+const PEAK_SIZE: usize = 256;
+
+/// The reference rate (GFLOP/s) the update is measured against: the median of timed
+/// 256×256×256 f32 products, on the CPU through the same kernel and threads as the networks'
+/// products ([`lfgp_policy::host_matmul`]), on CUDA through candle's matmul.
+fn peak_gflops(dev: &Device) -> Result<f64> {
+    let n = PEAK_SIZE;
+    let flop = 2.0 * (n * n * n) as f64;
+    let mut g = Noise::from_seed(7);
+    let mut times = Vec::with_capacity(40);
+    if dev.is_cpu() {
+        let a = g.normal((n, n), DType::F32, &Device::Cpu)?.flatten_all()?.to_vec1::<f32>()?;
+        let b = g.normal((n, n), DType::F32, &Device::Cpu)?.flatten_all()?.to_vec1::<f32>()?;
+        let mut c = vec![0f32; n * n];
+        let (am, bm) = (lfgp_policy::HostMat::new(&a, n, n)?, lfgp_policy::HostMat::new(&b, n, n)?);
+        for round in 0..45 {
+            let start = Instant::now();
+            lfgp_policy::host_matmul(&mut c, false, am, bm)?;
+            if round >= 5 {
+                times.push(start.elapsed().as_secs_f64());
+            }
+        }
+        std::hint::black_box(&c);
+    } else {
+        let a = g.normal((n, n), DType::F32, dev)?;
+        let b = g.normal((n, n), DType::F32, dev)?;
+        for round in 0..45 {
+            dev.synchronize()?;
+            let start = Instant::now();
+            let c = a.matmul(&b)?;
+            dev.synchronize()?;
+            if round >= 5 {
+                times.push(start.elapsed().as_secs_f64());
+            }
+            drop(c);
+        }
+    }
+    Ok(flop / median(&mut times) / 1e9)
 }
 
 /// Runs the PyTorch reference once; returns its updates per second.
@@ -190,8 +275,11 @@ fn time_torch(args: &LearnerBenchArgs, script: &std::path::Path) -> Result<f64> 
 
 /// Entry point of the subcommand.
 pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
-    if args.threads == 0 || args.updates == 0 || args.rounds == 0 || args.batch == 0 {
-        bail!("--threads, --updates, --rounds and --batch must be positive");
+    if args.threads == 0 || args.updates == 0 || args.rounds == 0 || args.batch == 0 || args.hidden == 0 || args.disc_hidden == 0 {
+        bail!("--threads, --updates, --rounds, --batch, --hidden and --disc-hidden must be positive");
+    }
+    if args.vs_torch && (args.device != "cpu" || args.hidden != 256 || args.disc_hidden != 256) {
+        bail!("--vs-torch compares the paper's sizes on the CPU: leave --device, --hidden and --disc-hidden at their defaults");
     }
     // candle sizes its rayon pool (matmul) and its own pool (large elementwise ops) from these on
     // first use; nothing in this process has touched candle yet.
@@ -209,12 +297,13 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
         let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         println!("machine load_average={} cpus={cpus}", load.split_whitespace().take(3).collect::<Vec<_>>().join(","));
     }
+    let dev = args.device()?;
     let (mut candle_rates, mut torch_rates) = (Vec::new(), Vec::new());
     for round in 1..=args.rounds {
         let (secs, disc_secs) = match args.method {
-            Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6)?,
-            Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1)?,
-            Method::Bc => (time_bc(&args)?, f64::NAN),
+            Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6, &dev)?,
+            Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1, &dev)?,
+            Method::Bc => (time_bc(&args, &dev)?, f64::NAN),
         };
         let disc = if disc_secs.is_nan() { String::new() } else { format!(" discriminator_ms={:.2}", disc_secs * 1e3) };
         println!("candle round={round} median_ms={:.2}{disc} updates_per_s={:.3}", secs * 1e3, 1.0 / secs);
@@ -231,7 +320,20 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
     }
     std::fs::remove_file(&script).ok();
     let candle = median(&mut candle_rates);
-    let mut line = format!("learner updates_per_s={candle:.3} method={} threads={}", args.method.name(), args.threads);
+    let peak = peak_gflops(&dev)?;
+    let gflop = 2.0 * args.multiply_adds() as f64 / 1e9;
+    let gflops = gflop * candle;
+    let mut line = format!(
+        "learner updates_per_s={candle:.3} method={} threads={} device={} batch={} hidden={} disc_hidden={} \
+         gflop_per_update={gflop:.4} gflops={gflops:.2} peak_gflops={peak:.2} of_peak={:.3}",
+        args.method.name(),
+        args.threads,
+        args.device,
+        args.batch,
+        args.hidden,
+        args.disc_hidden,
+        gflops / peak
+    );
     if args.vs_torch {
         let torch = median(&mut torch_rates);
         line += &format!(" torch_updates_per_s={torch:.3} vs_torch={:.3}", candle / torch);

@@ -90,6 +90,20 @@ impl<'a, T> HostMat<'a, T> {
     }
 }
 
+thread_local! {
+    /// Multiply-adds of the host matmuls run on this thread (see [`multiply_adds_on_this_thread`]).
+    static MULTIPLY_ADDS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// The multiply-adds (`m·k·n` per product) of every [`host_matmul`] called on this thread so far:
+/// every CPU matrix product of the networks, their backward passes and the discriminator's fused
+/// pass goes through it, so the difference across an update is that update's matmul work. The
+/// tests check the learner's analytic counts (`lfgp_learner::cost`) against it; per thread, so
+/// that tests running beside each other do not mix their counts.
+pub fn multiply_adds_on_this_thread() -> u64 {
+    MULTIPLY_ADDS.with(|c| c.get())
+}
+
 /// `dst ← a·b` (or `dst ← dst + a·b` with `accumulate`) for `a` `m × k`, `b` `k × n` and `dst`
 /// the row-major `m × n` values in `dst[..m · n]`, with candle's gemm kernels and thread count.
 /// Transposed operands are read in place.
@@ -110,6 +124,7 @@ pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_,
         }
         return Ok(());
     }
+    MULTIPLY_ADDS.with(|c| c.set(c.get() + (m * k * n) as u64));
     let (a_rs, a_cs) = a.strides();
     let (b_rs, b_cs) = b.strides();
     let threads = candle_core::utils::get_num_threads();
