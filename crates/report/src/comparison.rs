@@ -3,7 +3,7 @@
 //! The online methods (LfGP, DAC) are placed at the environment steps of each evaluation, the
 //! BC methods at their updates, as the paper plots them.
 
-use crate::curves::{PlotError, steps_label};
+use crate::curves::{PlotError, draw_rate_legend, draw_rate_mesh};
 use crate::font::{FONT, register_font};
 use lfgp_core::Task;
 use plotters::prelude::*;
@@ -96,16 +96,7 @@ pub fn plot_comparison(runs: &[RunCurve], path: &Path) -> Result<(), PlotError> 
                 .x_label_area_size(48)
                 .y_label_area_size(56)
                 .build_cartesian_2d(0.0..max_x as f64 * 1.03, 0.0..1.02)?;
-            chart
-                .configure_mesh()
-                .x_desc("env steps (LfGP, DAC) · updates (BC)")
-                .y_desc("success rate")
-                .x_label_formatter(&|x| steps_label(*x))
-                .y_label_formatter(&|y| format!("{y:.1}"))
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
-                .light_line_style(WHITE.mix(0.0))
-                .draw()?;
+            draw_rate_mesh(&mut chart, "env steps (LfGP, DAC) · updates (BC)", 14)?;
             for method in methods {
                 let of_method: Vec<&RunCurve> = runs.iter().filter(|r| r.main_task == *task && r.method == method).collect();
                 let curve = method_curve(&of_method);
@@ -123,13 +114,7 @@ pub fn plot_comparison(runs: &[RunCurve], path: &Path) -> Result<(), PlotError> 
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
                 chart.draw_series(curve.iter().map(|&(x, m, _, _)| Circle::new((x as f64, m), 4, c.filled())))?;
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .draw()?;
+            draw_rate_legend(&mut chart, 14)?;
         }
         root.present()?;
         Ok(())

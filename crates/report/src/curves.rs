@@ -4,6 +4,7 @@
 use crate::font::{FONT, register_font};
 use lfgp_core::Task;
 use lfgp_learner::evaluation::{EvalResult, EvalRow};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::BTreeMap;
@@ -121,16 +122,7 @@ pub fn plot_learning_curves(rows: &[EvalRow], main_task: Option<Task>, path: &Pa
             .x_label_area_size(50)
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..max_steps * 1.03, 0.0..1.02)?;
-        chart
-            .configure_mesh()
-            .x_desc("environment steps")
-            .y_desc("success rate")
-            .x_label_formatter(&|x| steps_label(*x))
-            .y_label_formatter(&|y| format!("{y:.1}"))
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(WHITE.mix(0.0))
-            .draw()?;
+        draw_rate_mesh(&mut chart, "environment steps", 15)?;
         for (i, curve) in curves.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
             let width = if curve.main { 4 } else { 2 };
@@ -152,17 +144,41 @@ pub fn plot_learning_curves(rows: &[EvalRow], main_task: Option<Task>, path: &Pa
             chart.draw_series(LineSeries::new(curve.points.iter().map(|&(x, m, _)| (x, m)), colour.stroke_width(4)))?;
             chart.draw_series(curve.points.iter().map(|&(x, m, _)| Circle::new((x, m), 5, colour.filled())))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .draw()?;
+        draw_rate_legend(&mut chart, 15)?;
         root.present()?;
         Ok(())
     };
     draw().map_err(|e| plot_error(e.to_string()))
+}
+
+/// A success-rate line chart: steps (or updates) along x, the rate along y.
+pub(crate) type RateChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The axes of a success-rate chart: `x_desc` under x, tick labels of `size` points.
+pub(crate) fn draw_rate_mesh(chart: &mut RateChart<'_, '_>, x_desc: &str, size: u32) -> Result<(), Box<dyn std::error::Error>> {
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc("success rate")
+        .x_label_formatter(&|x| steps_label(*x))
+        .y_label_formatter(&|y| format!("{y:.1}"))
+        .label_style((FONT, size))
+        .axis_desc_style((FONT, size + 2))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
+    Ok(())
+}
+
+/// The legend of a success-rate chart, upper left, in `size` points.
+pub(crate) fn draw_rate_legend<'a, 'b: 'a>(chart: &mut RateChart<'a, 'b>, size: u32) -> Result<(), Box<dyn std::error::Error>> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font((FONT, size))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()?;
+    Ok(())
 }
 
 /// Writes one evaluation as a PNG bar chart: the success rate of every task, the main task

@@ -83,7 +83,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
             lfgp_expert::DEFAULT_NOISE as f64,
             "scripted collection: standard deviation of the Gaussian noise on the experts' actions",
         )
-            .range(0.0, 2.0),
+        .range(0.0, 2.0),
         ParamSpec::double(
             "expert_final_proportion",
             0.95,
