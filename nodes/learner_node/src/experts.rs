@@ -76,8 +76,7 @@ pub fn expert_shares(s: &RunSettings) -> Vec<(usize, usize)> {
     if s.method.multitask() {
         vec![(regular, extra); s.tasks.len()]
     } else {
-        let tasks = lfgp_sim::tasks::task_list(s.main).len();
-        vec![(regular * tasks, extra * tasks)]
+        vec![Protocol::with_single_task_data(s.main, regular, extra).reference_targets(s.main, s.main)]
     }
 }
 

@@ -139,10 +139,8 @@ impl ExpertArgs {
         }
         let regular = self.pairs_per_task - extra;
         let main = self.main_task()?;
-        let main_pairs = match self.main_task_pairs {
-            Some(pairs) => pairs,
-            None if self.teleop => self.pairs_per_task,
-            None => self.pairs_per_task * lfgp_sim::tasks::task_list(main).len(),
+        let Some(main_pairs) = self.main_task_pairs.or(self.teleop.then_some(self.pairs_per_task)) else {
+            return Ok(Protocol::with_single_task_data(main, regular, extra));
         };
         // The main task's pairs split in the other tasks' proportion (extra / pairs).
         let main_extra =
