@@ -38,5 +38,5 @@ launch:
     gamma: 0.99
     initial_alpha: 0.01
     gp_lambda: 10.0
-    publish_every_updates: 1000
+    publish_every_updates: 200
     checkpoint_every_updates: 10000

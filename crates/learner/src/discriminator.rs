@@ -173,11 +173,12 @@ pub struct DiscriminatorGrads {
 }
 
 /// Reusable host buffers of the fused pass (the same sizes every update: no fresh allocations,
-/// no page faults). Clones start empty.
+/// no page faults): one set per pass running at the same time (the learner's row chunks run
+/// concurrently), each taken whole and given back whole. Clones start empty.
 #[derive(Default)]
 pub(crate) struct HostScratch {
-    f32: Mutex<Vec<Vec<f32>>>,
-    f64: Mutex<Vec<Vec<f64>>>,
+    f32: Mutex<Vec<Vec<Vec<f32>>>>,
+    f64: Mutex<Vec<Vec<Vec<f64>>>>,
 }
 
 impl Clone for HostScratch {
@@ -194,24 +195,24 @@ impl std::fmt::Debug for HostScratch {
 
 /// f32 and f64, with their buffer pool in [`HostScratch`].
 trait ScratchFloat: HostFloat {
-    fn pool(scratch: &HostScratch) -> &Mutex<Vec<Vec<Self>>>;
+    fn pool(scratch: &HostScratch) -> &Mutex<Vec<Vec<Vec<Self>>>>;
 }
 
 impl ScratchFloat for f32 {
-    fn pool(scratch: &HostScratch) -> &Mutex<Vec<Vec<Self>>> {
+    fn pool(scratch: &HostScratch) -> &Mutex<Vec<Vec<Vec<Self>>>> {
         &scratch.f32
     }
 }
 
 impl ScratchFloat for f64 {
-    fn pool(scratch: &HostScratch) -> &Mutex<Vec<Vec<Self>>> {
+    fn pool(scratch: &HostScratch) -> &Mutex<Vec<Vec<Vec<Self>>>> {
         &scratch.f64
     }
 }
 
 /// Buffers taken from a pool for one pass and given back when dropped.
 struct Buffers<'a, T: ScratchFloat> {
-    pool: &'a Mutex<Vec<Vec<T>>>,
+    pool: &'a Mutex<Vec<Vec<Vec<T>>>>,
     free: Vec<Vec<T>>,
     taken: Vec<Vec<T>>,
 }
@@ -219,7 +220,7 @@ struct Buffers<'a, T: ScratchFloat> {
 impl<'a, T: ScratchFloat> Buffers<'a, T> {
     fn new(scratch: &'a HostScratch) -> Self {
         let pool = T::pool(scratch);
-        let free = std::mem::take(&mut *pool.lock().unwrap_or_else(|e| e.into_inner()));
+        let free = pool.lock().unwrap_or_else(|e| e.into_inner()).pop().unwrap_or_default();
         Self { pool, free, taken: Vec::new() }
     }
 
@@ -242,9 +243,9 @@ impl<'a, T: ScratchFloat> Buffers<'a, T> {
 
 impl<T: ScratchFloat> Drop for Buffers<'_, T> {
     fn drop(&mut self) {
-        let mut pool = self.pool.lock().unwrap_or_else(|e| e.into_inner());
-        pool.append(&mut self.free);
-        pool.append(&mut self.taken);
+        let mut set = std::mem::take(&mut self.free);
+        set.append(&mut self.taken);
+        self.pool.lock().unwrap_or_else(|e| e.into_inner()).push(set);
     }
 }
 
@@ -292,17 +293,36 @@ impl Discriminator {
     /// `fused_discriminator_gradients_match_autograd_and_finite_differences` checks it against
     /// the autograd path. Other devices and dtypes answer an error: use [`Discriminator::loss`].
     pub fn loss_and_grads(&self, policy: &Tensor, experts: &[Tensor], mix: &Tensor, gp_lambda: f64) -> Result<DiscriminatorGrads> {
+        self.loss_and_grads_part(policy, experts, mix, gp_lambda, policy.dims2()?.0)
+    }
+
+    /// [`Discriminator::loss_and_grads`] on a part of a batch of `batch_rows` rows per task: the
+    /// part's `n ≤ batch_rows` policy rows, the same rows of every task's expert batch, and the
+    /// interpolation weights of those rows (`(T·n, width)`, task by task). Every mean is taken
+    /// over the whole batch, so the parts' losses and gradients add up to the whole batch's
+    /// (the learner runs the parts on separate threads and sums them).
+    pub fn loss_and_grads_part(
+        &self,
+        policy: &Tensor,
+        experts: &[Tensor],
+        mix: &Tensor,
+        gp_lambda: f64,
+        batch_rows: usize,
+    ) -> Result<DiscriminatorGrads> {
         if !policy.device().is_cpu() {
             return Err(LearnerError::Config("the fused discriminator pass runs on the CPU only".into()));
         }
         self.check_loss_inputs(policy, experts, mix)?;
+        if batch_rows < policy.dims2()?.0 {
+            return Err(LearnerError::Batch(format!("a part of {} rows of a batch of {batch_rows}", policy.dims2()?.0)));
+        }
         let (parts, grads) = match policy.dtype() {
             DType::F32 => {
-                let (p, g) = self.fused::<f32>(policy, experts, mix, gp_lambda)?;
+                let (p, g) = self.fused::<f32>(policy, experts, mix, gp_lambda, batch_rows)?;
                 (p, g.into_iter().map(|(v, shape)| Tensor::from_vec(v, shape, policy.device())).collect::<candle_core::Result<Vec<_>>>()?)
             }
             DType::F64 => {
-                let (p, g) = self.fused::<f64>(policy, experts, mix, gp_lambda)?;
+                let (p, g) = self.fused::<f64>(policy, experts, mix, gp_lambda, batch_rows)?;
                 (p, g.into_iter().map(|(v, shape)| Tensor::from_vec(v, shape, policy.device())).collect::<candle_core::Result<Vec<_>>>()?)
             }
             other => return Err(LearnerError::Config(format!("the fused discriminator pass needs f32 or f64, not {other:?}"))),
@@ -345,7 +365,7 @@ impl Discriminator {
     }
 
     /// The fused pass; returns `[bce, penalty, expert accuracy]` and `(values, shape)` of the
-    /// gradients layer by layer, weight then bias.
+    /// gradients layer by layer, weight then bias, every mean over `total` rows per task.
     ///
     /// Notation: rows `0..N` are the policy rows then every task's expert rows (BCE), rows
     /// `N..N+M` the interpolated rows x̂ (penalty); `h_0` is the input, `h_k = tanh(h_{k−1}W_{k−1}ᵀ
@@ -362,9 +382,11 @@ impl Discriminator {
         experts: &[Tensor],
         mix: &Tensor,
         gp_lambda: f64,
+        total: usize,
     ) -> Result<([f64; 3], Vec<(Vec<T>, Vec<usize>)>)> {
         let t = self.tasks;
         let (n, width) = policy.dims2()?;
+        let total_gp = t * total; // the interpolated rows of the whole batch
         let layers = self.mlp.layers();
         let hidden_layers = layers.len() - 1; // K
         let dims: Vec<usize> = std::iter::once(width).chain(layers.iter().map(|l| l.out_dim())).collect(); // d_0 ..= d_{K+1} = T
@@ -414,12 +436,12 @@ impl Discriminator {
         let mut dl = buf.take(rows_bce * t);
         dl.iter_mut().for_each(|v| *v = T::zero());
         let (mut sp_policy, mut sp_expert, mut accuracy) = (0.0f64, 0.0f64, 0.0f64);
-        let policy_scale = T::from_f64(0.5 / (n * t) as f64);
+        let policy_scale = T::from_f64(0.5 / (total * t) as f64);
         for j in 0..n * t {
             sp_policy += softplus_scalar(logits[j]).to_f64();
             dl[j] = policy_scale * sigmoid(logits[j]);
         }
-        let expert_scale = T::from_f64(0.5 / (t * n) as f64);
+        let expert_scale = T::from_f64(0.5 / (t * total) as f64);
         for i in 0..t {
             for r in 0..n {
                 let at = (n + i * n + r) * t + i;
@@ -429,8 +451,8 @@ impl Discriminator {
                 dl[at] = -(expert_scale * sigmoid(-own));
             }
         }
-        let bce = 0.5 * (sp_policy / (n * t) as f64 + sp_expert / (t * n) as f64);
-        let expert_accuracy = accuracy / (t * n) as f64;
+        let bce = 0.5 * (sp_policy / (total * t) as f64 + sp_expert / (t * total) as f64);
+        let expert_accuracy = accuracy / (t * total) as f64;
 
         // Penalty chain downwards on the x̂ rows: d_k, g_{k−1}.
         let gp_rows = |d: usize| -> std::ops::Range<usize> { rows_bce * d..rows * d };
@@ -467,10 +489,10 @@ impl Discriminator {
             let norm = row.iter().map(|&v| v * v).sum::<T>().sqrt();
             let gap = norm.to_f64() - 1.0;
             penalty += gap * gap;
-            let scale = if norm > T::zero() { T::from_f64(2.0 * lambda / rows_gp as f64) * (norm - T::one()) / norm } else { T::zero() };
+            let scale = if norm > T::zero() { T::from_f64(2.0 * lambda / total_gp as f64) * (norm - T::one()) / norm } else { T::zero() };
             row.iter_mut().for_each(|v| *v *= scale);
         }
-        let gradient_penalty = lambda * penalty / rows_gp as f64;
+        let gradient_penalty = lambda * penalty / total_gp as f64;
 
         // Gradients, layer by layer (weight, bias).
         let mut w_grads: Vec<Vec<T>> = (0..layers.len()).map(|k| vec![T::zero(); dims[k + 1] * dims[k]]).collect();

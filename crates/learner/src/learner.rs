@@ -32,7 +32,7 @@ impl Default for NetworkSizes {
 }
 
 /// The actor-critic kinds a [`Learner`] can hold.
-pub trait LearnerNetworks: ActorCritic + Sized {
+pub trait LearnerNetworks: ActorCritic + Sized + Sync {
     /// The method's name in checkpoints and benchmarks (`lfgp`, `dac`).
     const METHOD: &'static str;
     /// Builds fresh networks from `rng`.
@@ -138,6 +138,7 @@ pub struct Learner<M: LearnerNetworks> {
     pub(crate) noise: Noise,
     pub(crate) counters: Counters,
     pub(crate) scheduler_state: Vec<u8>,
+    pub(crate) threads: usize,
 }
 
 /// The LfGP learner.
@@ -181,7 +182,22 @@ impl<M: LearnerNetworks> Learner<M> {
             noise,
             counters: Counters::default(),
             scheduler_state: Vec::new(),
+            threads: 1,
         })
+    }
+
+    /// Runs every update on `threads` threads (at least 1; 1 by default): each loss's batch is
+    /// cut into that many row parts, formed on their own threads and summed
+    /// ([`crate::parallel`]). Results are deterministic for a given seed and thread count; a
+    /// different count changes only the order of floating-point sums. Not saved in checkpoints:
+    /// a resume continues bit for bit when it runs on the same count.
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+    }
+
+    /// The update threads.
+    pub fn threads(&self) -> usize {
+        self.threads
     }
 
     /// The networks.
@@ -274,10 +290,32 @@ impl<M: LearnerNetworks> Learner<M> {
         let (n, width) = policy.dims2()?;
         let mix = self.noise.uniform((t * n, width), self.dtype, &self.device)?;
         if self.device.is_cpu() {
-            // The fused host pass: the same loss and gradients as autograd, about twice as fast.
-            let step = self.disc.loss_and_grads(&policy, &experts, &mix, self.config.gp_lambda)?;
-            self.disc_opt.step_named(&step.grads)?;
-            return Ok((step.bce, step.gradient_penalty, step.expert_accuracy));
+            // The fused host pass: the same loss and gradients as autograd, about twice as fast;
+            // one part of the rows per update thread.
+            let parts = crate::parallel::row_parts(n, self.threads);
+            let (disc, lambda) = (&self.disc, self.config.gp_lambda);
+            let steps = crate::parallel::run_parts(parts.len(), |i| {
+                let rows = parts[i];
+                if parts.len() == 1 {
+                    return disc.loss_and_grads(&policy, &experts, &mix, lambda);
+                }
+                let part = |x: &Tensor| crate::parallel::rows_of(x, 0, rows);
+                let expert_part = experts.iter().map(part).collect::<Result<Vec<_>>>()?;
+                // The interpolation weights are task by task: this part's rows of every task.
+                let mix_part = (0..t).map(|k| crate::parallel::rows_of(&mix, 0, (k * n + rows.0, rows.1))).collect::<Result<Vec<_>>>()?;
+                disc.loss_and_grads_part(&part(&policy)?, &expert_part, &Tensor::cat(&mix_part, 0)?, lambda, n)
+            })?;
+            let mut grads = Vec::with_capacity(steps[0].grads.len());
+            for (j, (name, first)) in steps[0].grads.iter().enumerate() {
+                let mut sum = first.clone();
+                for s in &steps[1..] {
+                    sum = (sum + &s.grads[j].1)?;
+                }
+                grads.push((name.clone(), sum));
+            }
+            self.disc_opt.step_named(&grads)?;
+            let total = |f: fn(&crate::DiscriminatorGrads) -> f64| steps.iter().map(f).sum::<f64>();
+            return Ok((total(|s| s.bce), total(|s| s.gradient_penalty), total(|s| s.expert_accuracy)));
         }
         let loss = self.disc.loss(&policy, &experts, &mix, self.config.gp_lambda)?;
         let grads = loss.total.backward()?;
@@ -294,7 +332,7 @@ impl<M: LearnerNetworks> Learner<M> {
         let (disc_bce, disc_gradient_penalty, disc_expert_accuracy) = self.update_discriminator(disc_batch)?;
         let rewards = self.rewards(sac_batch)?;
         let reward_mean = rewards.to_dtype(DType::F64)?.mean_all()?.to_scalar::<f64>()?;
-        let sac = self.sac.update(&self.model, sac_batch, &rewards, &mut self.noise)?;
+        let sac = self.sac.update(&self.model, sac_batch, &rewards, &mut self.noise, self.threads)?;
         self.counters.updates += 1;
         Ok(UpdateMetrics { sac, disc_bce, disc_gradient_penalty, disc_expert_accuracy, reward_mean })
     }

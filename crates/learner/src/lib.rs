@@ -20,6 +20,10 @@
 //! - [`evaluation`]: the reference evaluation protocol in the in-process simulator (50
 //!   deterministic episodes per task, ending at success), `eval.csv` and learning-curve PNGs.
 //!
+//! An update runs on as many threads as [`Learner::set_threads`] gives it: the batch's rows are
+//! cut into one part per thread, and the parts' gradients summed (deterministic for a given
+//! thread count; one thread runs the whole batch).
+//!
 //! All randomness (policy samples, interpolation weights, batch indices) comes from the
 //! learner's seeded ChaCha8 stream ([`Learner::noise`]), never from candle's RNG, so a run
 //! resumed from a checkpoint continues bit for bit on the CPU.
@@ -40,11 +44,15 @@ pub use learner::{
     zero_absorbing_actions,
 };
 pub use optimizer::{Adam, AdamConfig, StepReport, hard_update, polyak_update};
-pub use sac::{ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState, actor_losses, check_batch, critic_loss};
+pub use sac::{
+    ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState, actor_losses, actor_losses_part, check_batch, critic_loss,
+    critic_loss_part,
+};
 
 pub mod bc;
 pub mod cost;
 pub mod evaluation;
+pub mod parallel;
 pub mod replay;
 pub mod six_state;
 pub mod trainer;

@@ -16,6 +16,7 @@
 
 use crate::error::{LearnerError, Result};
 use crate::optimizer::{Adam, AdamConfig, polyak_update};
+use crate::parallel;
 use candle_core::{DType, Device, Tensor, Var};
 use lfgp_policy::{ActorCritic, Noise, Weights};
 
@@ -160,7 +161,16 @@ impl SacState {
 
     /// One full SAC update of `model` on `batch` with rewards `(n, T)`; noise from `noise`
     /// (next-action samples first, then the policy's reparameterised samples, each `(T, n, A)`).
-    pub fn update<M: ActorCritic>(&mut self, model: &M, batch: &SacBatch, rewards: &Tensor, noise: &mut Noise) -> Result<SacMetrics> {
+    /// The batch's rows are cut into `threads` parts whose losses and gradients are formed on
+    /// separate threads and summed ([`crate::parallel`]); one thread runs the batch whole.
+    pub fn update<M: ActorCritic + Sync>(
+        &mut self,
+        model: &M,
+        batch: &SacBatch,
+        rewards: &Tensor,
+        noise: &mut Noise,
+        threads: usize,
+    ) -> Result<SacMetrics> {
         let t = model.tasks();
         let n = batch.rows();
         let a_dim = model.action_dim();
@@ -168,35 +178,68 @@ impl SacState {
         let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
         let cfg = self.config;
         let alpha = self.log_alpha.as_tensor().exp()?.detach().reshape((t, 1))?;
+        let parts = parallel::row_parts(n, threads);
 
         let eps_next = noise.normal((t, n, a_dim), dtype, &device)?;
-        let critic = critic_loss(model, batch, rewards, &alpha, &eps_next, cfg.gamma)?;
-        let critic_grads = critic.loss.backward()?;
-        let critic_step = self.critic_opt.step(&critic_grads)?;
-        drop(critic_grads);
+        let critic = parallel::run_parts(parts.len(), |i| {
+            let rows = parts[i];
+            let part = SacBatch {
+                obs: parallel::rows_of(&batch.obs, 0, rows)?,
+                action: parallel::rows_of(&batch.action, 0, rows)?,
+                next_obs: parallel::rows_of(&batch.next_obs, 0, rows)?,
+            };
+            let loss = critic_loss_part(
+                model,
+                &part,
+                &parallel::rows_of(rewards, 0, rows)?,
+                &alpha,
+                &parallel::rows_of(&eps_next, 1, rows)?,
+                cfg.gamma,
+                n,
+            )?;
+            let grads = loss.loss.backward()?;
+            Ok((scalar(&loss.loss)?, scalar(&loss.q1.sum_all()?)?, grads))
+        })?;
+        let (critic_loss, q_sum) = critic.iter().fold((0.0, 0.0), |(l, q), c| (l + c.0, q + c.1));
+        let stores: Vec<_> = critic.into_iter().map(|c| c.2).collect();
+        let critic_step = self.critic_opt.step_named(&parallel::summed_grads(self.critic_opt.params(), &stores)?)?;
+        drop(stores);
 
         // Built on the stepped critic (the optimizer wrote the weights in place).
         let eps = noise.normal((t, n, a_dim), dtype, &device)?;
-        let actor = actor_losses(model, &batch.obs, self.log_alpha.as_tensor(), &eps, cfg.target_entropy)?;
-        let grads = (&actor.policy_loss + &actor.alpha_loss)?.backward()?;
-        let policy_step = self.policy_opt.step(&grads)?;
-        self.alpha_opt.step(&grads)?;
-        drop(grads);
+        let log_alpha = self.log_alpha.as_tensor();
+        let actor = parallel::run_parts(parts.len(), |i| {
+            let rows = parts[i];
+            let obs = parallel::rows_of(&batch.obs, 0, rows)?;
+            let losses = actor_losses_part(model, &obs, log_alpha, &parallel::rows_of(&eps, 1, rows)?, cfg.target_entropy, n)?;
+            let grads = (&losses.policy_loss + &losses.alpha_loss)?.backward()?;
+            Ok(([scalar(&losses.policy_loss)?, scalar(&losses.alpha_loss)?, scalar(&losses.log_prob.sum_all()?)?], grads))
+        })?;
+        let [policy_loss, alpha_loss, log_prob_sum] =
+            actor.iter().fold([0.0; 3], |acc, (v, _)| [acc[0] + v[0], acc[1] + v[1], acc[2] + v[2]]);
+        let stores: Vec<_> = actor.into_iter().map(|a| a.1).collect();
+        let policy_step = self.policy_opt.step_named(&parallel::summed_grads(self.policy_opt.params(), &stores)?)?;
+        self.alpha_opt.step_named(&parallel::summed_grads(self.alpha_opt.params(), &stores)?)?;
+        drop(stores);
 
         polyak_update(&model.target_pairs(), cfg.tau)?;
 
-        let scalar = |x: &Tensor| -> Result<f64> { Ok(x.to_dtype(DType::F64)?.to_scalar::<f64>()?) };
+        let rows = (t * n) as f64;
         Ok(SacMetrics {
-            critic_loss: scalar(&critic.loss)?,
-            policy_loss: scalar(&actor.policy_loss)?,
-            alpha_loss: scalar(&actor.alpha_loss)?,
+            critic_loss,
+            policy_loss,
+            alpha_loss,
             alpha_mean: scalar(&self.log_alpha.as_tensor().exp()?.mean_all()?)?,
-            log_prob_mean: scalar(&actor.log_prob.mean_all()?)?,
-            q_mean: scalar(&critic.q1.mean_all()?)?,
+            log_prob_mean: log_prob_sum / rows,
+            q_mean: q_sum / rows,
             critic_grad_norm: critic_step.grad_norm,
             policy_grad_norm: policy_step.grad_norm,
         })
     }
+}
+
+fn scalar(x: &Tensor) -> Result<f64> {
+    Ok(x.to_dtype(DType::F64)?.to_scalar::<f64>()?)
 }
 
 /// The critic loss and what it was built from.
@@ -220,7 +263,21 @@ pub fn critic_loss<M: ActorCritic>(
     eps_next: &Tensor,
     gamma: f64,
 ) -> Result<CriticLoss> {
-    let n = batch.rows();
+    critic_loss_part(model, batch, rewards, alpha, eps_next, gamma, batch.rows())
+}
+
+/// [`critic_loss`] on a part of a batch of `batch_rows` rows: the sum over the part's rows
+/// divided by the whole batch's, so the parts' losses add up to the whole batch's.
+pub fn critic_loss_part<M: ActorCritic>(
+    model: &M,
+    batch: &SacBatch,
+    rewards: &Tensor,
+    alpha: &Tensor,
+    eps_next: &Tensor,
+    gamma: f64,
+    batch_rows: usize,
+) -> Result<CriticLoss> {
+    let n = batch_rows;
     let next_features = model.features(&batch.next_obs, Weights::Detached)?;
     let next_pis = model.policy(&next_features, Weights::Detached)?;
     let mut next_actions = Vec::with_capacity(next_pis.len());
@@ -259,7 +316,20 @@ pub struct ActorLosses {
 /// The policy and temperature losses on observations `(n, obs_dim)` with policy noise `eps`
 /// `(T, n, A)`. The trunk and the critic are read through detached weights.
 pub fn actor_losses<M: ActorCritic>(model: &M, obs: &Tensor, log_alpha: &Tensor, eps: &Tensor, target_entropy: f64) -> Result<ActorLosses> {
-    let n = obs.dims()[0];
+    actor_losses_part(model, obs, log_alpha, eps, target_entropy, obs.dims()[0])
+}
+
+/// [`actor_losses`] on a part of a batch of `batch_rows` rows, normalised by the whole batch
+/// like [`critic_loss_part`].
+pub fn actor_losses_part<M: ActorCritic>(
+    model: &M,
+    obs: &Tensor,
+    log_alpha: &Tensor,
+    eps: &Tensor,
+    target_entropy: f64,
+    batch_rows: usize,
+) -> Result<ActorLosses> {
+    let n = batch_rows;
     let t = model.tasks();
     let features = model.features(obs, Weights::Detached)?;
     let pis = model.policy(&features, Weights::Online)?;

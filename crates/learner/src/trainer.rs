@@ -252,6 +252,14 @@ impl OnlineTrainer {
         &self.learner
     }
 
+    /// Runs the updates on `threads` threads ([`crate::Learner::set_threads`]).
+    pub fn set_update_threads(&mut self, threads: usize) {
+        match &mut self.learner {
+            AnyLearner::Lfgp(l) => l.set_threads(threads),
+            AnyLearner::Dac(l) => l.set_threads(threads),
+        }
+    }
+
     /// The agent's replay buffer.
     pub fn replay(&self) -> &ReplayBuffer {
         &self.replay
@@ -439,6 +447,22 @@ impl OnlineTrainer {
     /// network), the payload of a `PolicyCheckpoint` and a policy node's weight file.
     pub fn actor_safetensors(&self) -> Result<Vec<u8>> {
         actor_safetensors_from(self.tensors_with_normalizer()?)
+    }
+
+    /// The acting policy with the learner's current weights and the run's normaliser: the actor
+    /// of [`OnlineTrainer::actor_safetensors`], built from the tensors in memory (no
+    /// serialisation), so an in-process actor can follow every update.
+    pub fn actor(&self) -> Result<lfgp_policy::PolicyActor> {
+        let tasks = match &self.learner {
+            AnyLearner::Lfgp(l) => l.sizes().tasks,
+            AnyLearner::Dac(_) => 1,
+        };
+        let tensors: std::collections::HashMap<String, Tensor> = self
+            .tensors_with_normalizer()?
+            .into_iter()
+            .filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t)))
+            .collect();
+        lfgp_policy::PolicyActor::from_tensors(&tensors, tasks).map_err(|e| LearnerError::Checkpoint(format!("the actor: {e:#}")))
     }
 
     /// The learner's checkpoint tensors plus the observation normaliser (as `net/obs_norm.*`).

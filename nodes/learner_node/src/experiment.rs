@@ -20,7 +20,7 @@ use lfgp_policy::schedulers::{AnyScheduler, Scheduler, SchedulerKind, is_decisio
 use lfgp_policy::{ActorCritic, ActorCriticConfig, DacNets, DacNetsConfig, MultitaskActorCritic, Noise};
 use lfgp_runtime::progress::Progress;
 use lfgp_sim::tasks::task_list;
-use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, Task};
+use lfgp_sim::{EnvConfig, OBS_DIM, PlayEnv, ResetVariant, Task};
 use rand::{Rng as _, SeedableRng as _};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -77,8 +77,20 @@ pub struct RunSummary {
     pub evaluations: u64,
     /// Wall time (s).
     pub seconds: f64,
+    /// Env steps taken while updates ran (after the warm-up), and their wall time (s) without
+    /// evaluations and checkpoints: the training loop's own rate (online methods only).
+    pub steps_with_updates: u64,
+    /// See `steps_with_updates`.
+    pub seconds_with_updates: f64,
     /// Whether the run stopped early on request.
     pub stopped: bool,
+}
+
+impl RunSummary {
+    /// Env steps per second while updates ran, if any did.
+    pub fn steps_per_s_with_updates(&self) -> Option<f64> {
+        (self.steps_with_updates > 0 && self.seconds_with_updates > 0.0).then(|| self.steps_with_updates as f64 / self.seconds_with_updates)
+    }
 }
 
 /// The device named by the settings.
@@ -96,12 +108,45 @@ pub fn device(s: &RunSettings) -> Result<Device> {
     lfgp_policy::select_device(ordinal).map_err(|e| anyhow!("device {:?}: {e}", s.device))
 }
 
+/// What the in-process acting loop shows an observer at every step, right after the action was
+/// chosen: the trainer, the actor that chose it, and its input.
+pub struct ActingStep<'a> {
+    /// The trainer as it stands when the action is chosen.
+    pub trainer: &'a OnlineTrainer,
+    /// The actor that chose the action.
+    pub actor: &'a PolicyActor,
+    /// The observation it acted on.
+    pub obs: &'a [f32; OBS_DIM],
+    /// The head that acted.
+    pub head: usize,
+    /// Whether the action was a uniform exploration draw instead of the actor's.
+    pub explored: bool,
+}
+
 /// Runs an online method (LfGP or DAC) in process. Resumes from `<out_dir>/checkpoint` when
 /// one is there. `stop` ends the run at the next episode boundary (with a checkpoint).
+///
+/// The actor acts with the learner's current weights: it is rebuilt from them after every
+/// update. Each step's simulation overlaps the updates the earlier transitions owe, so a step's
+/// own update runs while the next step is simulated: the action of step t comes from the
+/// weights after the updates owed by steps before t − 1 (one update behind a strictly
+/// sequential loop, the same for every run of a seed).
 pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink, stop: &Arc<AtomicBool>) -> Result<RunSummary> {
+    run_online_observed(s, experts, sink, stop, &mut |_| Ok(()))
+}
+
+/// [`run_online`] with `observe` called at every step (tests check the acting weights with it).
+pub fn run_online_observed(
+    s: &RunSettings,
+    experts: ExpertBuffers,
+    sink: &mut dyn EvalSink,
+    stop: &Arc<AtomicBool>,
+    observe: &mut dyn FnMut(&ActingStep) -> Result<()>,
+) -> Result<RunSummary> {
     let started = Instant::now();
     let device = device(s)?;
     let mut trainer = OnlineTrainer::new(s.method, s.online, experts, &device)?;
+    trainer.set_update_threads(s.threads);
     let mut scheduler = match s.method {
         Method::Lfgp => AnyScheduler::new(s.scheduler, s.main)?,
         _ => AnyScheduler::new(SchedulerKind::Fixed, s.main)?,
@@ -136,6 +181,7 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
     let mut episode_obs = Vec::new();
     let mut episode_actions = Vec::new();
     let mut evaluations = 0;
+    let (mut steps_with_updates, mut seconds_with_updates) = (0u64, 0.0f64);
     log::info!(
         "{} on {} ({} tasks: {}), {} env steps, warm-up {}, exploration {}, UTD {}",
         s.method.name(),
@@ -147,12 +193,13 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
         s.exploration_steps,
         s.online.updates_per_step
     );
+    let mut actor = trainer.actor()?;
+    let mut actor_updates = trainer.updates();
     while trainer.state().env_steps < s.total_env_steps {
         if stop.load(Ordering::Relaxed) {
             stopped = true;
             break;
         }
-        let actor = PolicyActor::from_safetensors(&trainer.actor_safetensors()?, learned.len())?;
         let mut obs = env.reset(s.seed.wrapping_mul(1_000_003).wrapping_add(episode), ResetVariant::of_main_task(s.main));
         scheduler.begin_episode();
         episode_obs.clear();
@@ -163,13 +210,30 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
                 let decision = scheduler.choose(&mut rng)?;
                 head = head_of(scheduler.tasks()[decision.index]);
             }
+            let step_started = Instant::now();
+            if trainer.updates() != actor_updates {
+                actor = trainer.actor()?;
+                actor_updates = trainer.updates();
+            }
             let explore = trainer.state().env_steps < s.exploration_steps;
             let action: [f32; 4] = if explore {
                 std::array::from_fn(|_| rng.random_range(-1.0f32..=1.0))
             } else {
                 actor.sample_action(&obs, head, &mut noise)?
             };
-            let result = env.step(action)?;
+            observe(&ActingStep { trainer: &trainer, actor: &actor, obs: &obs, head, explored: explore })?;
+            // The simulator steps on its own thread while the owed updates run on this one.
+            let result = if trainer.owed_updates() > 0 {
+                let (stepped, updated) = std::thread::scope(|scope| {
+                    let stepping = scope.spawn(|| env.step(action));
+                    let updated = trainer.update_owed();
+                    (stepping.join(), updated)
+                });
+                updated?;
+                stepped.map_err(|_| anyhow!("the simulator thread panicked"))??
+            } else {
+                env.step(action)?
+            };
             let last = step + 1 == s.episode_steps || result.truncated;
             let t = Transition {
                 env: "in_process".into(),
@@ -184,7 +248,10 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
             episode_obs.extend_from_slice(&obs);
             episode_actions.extend_from_slice(&t.action);
             trainer.add(&t)?;
-            trainer.update_owed()?;
+            if actor_updates > 0 {
+                steps_with_updates += 1;
+                seconds_with_updates += step_started.elapsed().as_secs_f64();
+            }
             obs = result.observation;
             let steps = trainer.state().env_steps;
             if s.eval_due(steps, last_eval) {
@@ -219,6 +286,10 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
             updates_at_checkpoint = trainer.updates();
         }
     }
+    if !stopped {
+        // The last step's own updates (a stopped run keeps them owed in its checkpoint).
+        trainer.update_owed()?;
+    }
     save(&mut trainer, s, &scheduler, last_eval)?;
     std::fs::write(s.out_dir.join("actor.safetensors"), trainer.actor_safetensors()?)
         .with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
@@ -228,6 +299,8 @@ pub fn run_online(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSi
         episodes: trainer.state().episodes,
         evaluations,
         seconds: started.elapsed().as_secs_f64(),
+        steps_with_updates,
+        seconds_with_updates,
         stopped,
     })
 }
@@ -332,5 +405,98 @@ pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) 
     }
     std::fs::write(s.out_dir.join("actor.safetensors"), actor)
         .with_context(|| format!("cannot write the actor into {}", s.out_dir.display()))?;
-    Ok(RunSummary { env_steps: 0, updates, episodes: 0, evaluations, seconds: started.elapsed().as_secs_f64(), stopped: false })
+    Ok(RunSummary { updates, evaluations, seconds: started.elapsed().as_secs_f64(), ..RunSummary::default() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lfgp_learner::replay::{ExpertBuffer, ReplayBuffer};
+    use lfgp_runtime::{NodeIdentity, Params, RosArgs};
+
+    /// The quick start's settings, shrunk to a run of a few hundred steps with tiny networks.
+    fn settings(method: &str, out: &std::path::Path) -> RunSettings {
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/quickstart.yaml");
+        let mut argv = vec!["--ros-args".to_string(), "--params-file".into(), file.display().to_string()];
+        for (name, value) in [
+            ("method", method),
+            ("hidden", "8"),
+            ("disc_hidden", "8"),
+            ("batch_size", "8"),
+            ("buffer_warmup", "30"),
+            ("exploration_steps", "30"),
+            ("total_env_steps", "140"),
+            ("eval_every_steps", "0"),
+            ("checkpoint_every_updates", "0"),
+            ("threads", "2"),
+        ] {
+            argv.extend(["-p".to_string(), format!("learner:{name}:={value}")]);
+        }
+        let args = RosArgs::split(argv).unwrap().1;
+        let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
+        let mut s = RunSettings::from_params(&Params::resolve(crate::param_specs(), &args, &identity).unwrap()).unwrap();
+        s.out_dir = out.to_path_buf();
+        s
+    }
+
+    fn experts(tasks: usize) -> ExpertBuffers {
+        let state = |k: usize| std::array::from_fn::<f32, OBS_DIM, _>(|i| ((k * 7 + i) % 13) as f32 * 0.1 - 0.6);
+        let buffers = (0..tasks)
+            .map(|t| {
+                let mut b = ReplayBuffer::new(100).unwrap();
+                for k in 0..30 {
+                    b.push(&state(k + t), &[0.1, -0.2, 0.3, 1.0], &state(k + t + 1)).unwrap();
+                    if k % 10 == 9 {
+                        b.end_episode(0);
+                    }
+                }
+                ExpertBuffer::new(b)
+            })
+            .collect();
+        ExpertBuffers::new(buffers).unwrap()
+    }
+
+    struct NoEval;
+    impl EvalSink for NoEval {
+        fn evaluate(&mut self, _: &[u8], env_steps: u64, updates: u64) -> Result<EvalPoint> {
+            Ok(EvalPoint { env_steps, updates, ..EvalPoint::default() })
+        }
+    }
+
+    /// At every step the actor acts with the learner's current weights: its action equals the
+    /// action of the actor the learner publishes at that moment, bit for bit, while the weights
+    /// keep changing from step to step.
+    #[test]
+    fn the_in_process_actor_acts_with_the_current_weights() {
+        for method in ["lfgp", "dac"] {
+            let scratch = lfgp_test_support::scratch("live-actor");
+            let s = settings(method, scratch.path());
+            let experts = experts(if method == "lfgp" { s.tasks.len() } else { 1 });
+            let (mut checked, mut last_action, mut changed) = (0, None, 0);
+            let mut observe = |step: &ActingStep| -> Result<()> {
+                if step.explored || step.trainer.updates() == 0 {
+                    return Ok(());
+                }
+                let published = PolicyActor::from_safetensors(&step.trainer.actor_safetensors()?, step.trainer.actor()?.tasks())?;
+                let acting = step.actor.mean_action(step.obs, step.head)?;
+                assert_eq!(
+                    acting,
+                    published.mean_action(step.obs, step.head)?,
+                    "{method}: stale weights at {} updates",
+                    step.trainer.updates()
+                );
+                // The same fixed input shows whether the weights moved since the last step.
+                let probe = published.mean_action(&[0.3; OBS_DIM], step.head)?;
+                changed += usize::from(last_action.is_some_and(|a| a != probe));
+                last_action = Some(probe);
+                checked += 1;
+                Ok(())
+            };
+            let summary = run_online_observed(&s, experts, &mut NoEval, &Arc::new(AtomicBool::new(false)), &mut observe).unwrap();
+            assert!(checked > 100, "{method}: {checked} steps checked");
+            assert!(changed > 100, "{method}: the weights changed at only {changed} steps");
+            // Every transition after the warm-up got its update, the last one's included.
+            assert_eq!((summary.env_steps, summary.updates), (140, 110), "{method}");
+        }
+    }
 }

@@ -81,13 +81,14 @@ pub fn run(ros_args: RosArgs) -> Result<()> {
     })
 }
 
-/// Sets candle's CPU thread counts unless the environment already does. Call it before any
-/// other thread exists.
+/// Sets candle's CPU thread counts for updates on `threads` threads
+/// ([`lfgp_learner::parallel::thread_environment`]) unless the environment already does. Call it
+/// before any other thread exists.
 pub fn set_update_threads(threads: usize) {
-    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
+    for (var, value) in lfgp_learner::parallel::thread_environment(threads) {
         if std::env::var_os(var).is_none() {
             // SAFETY: called at start-up, before the process has other threads.
-            unsafe { std::env::set_var(var, threads.to_string()) };
+            unsafe { std::env::set_var(var, value) };
         }
     }
 }
@@ -279,6 +280,7 @@ fn train(
     }
     let device = crate::experiment::device(s)?;
     let mut trainer = OnlineTrainer::new(s.method, s.online, experts, &device)?;
+    trainer.set_update_threads(s.threads);
     let mut last_eval = 0;
     if OnlineTrainer::find_checkpoint(&s.out_dir).is_some() {
         let state = trainer.restore(&s.out_dir)?.clone();

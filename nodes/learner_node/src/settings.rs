@@ -47,7 +47,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::int("eval_episodes", 50, "deterministic evaluation episodes per task").range(0.0, 1.0e6),
         ParamSpec::int("eval_episode_steps", 360, "longest evaluation episode (it ends at the first success)").range(1.0, 1.0e6),
         ParamSpec::int("eval_threads", 1, "threads of the in-process evaluation actor").range(1.0, 256.0),
-        ParamSpec::int("publish_every_updates", 1000, "updates between policy_checkpoint messages").range(1.0, 9.0e15),
+        ParamSpec::int("publish_every_updates", 200, "updates between policy_checkpoint messages").range(1.0, 9.0e15),
         ParamSpec::int("checkpoint_every_updates", 10_000, "updates between run checkpoints on disk (0: only at the end)")
             .range(0.0, 9.0e15),
         ParamSpec::string_array("expert_bags", &[], "demonstration bags; empty: collect them with the scripted experts first"),

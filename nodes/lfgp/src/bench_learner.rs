@@ -31,7 +31,11 @@ pub struct LearnerBenchArgs {
     /// Also time the PyTorch reference of the same update and print vs_torch = candle / torch.
     #[arg(long)]
     vs_torch: bool,
-    /// CPU threads for both frameworks (sets RAYON_NUM_THREADS and CANDLE_NUM_THREADS).
+    /// CPU threads for both frameworks (PyTorch's intra-op threads; candle's update cuts its
+    /// batches into that many row parts, see `lfgp_learner::parallel`). Above 1, each round also times one
+    /// thread against this many, update by update in alternation, and the last line adds
+    /// one_thread_updates_per_s, vs_one_thread (the median over rounds of the median ratio of
+    /// adjacent updates) and core_scaling (what independent work gains from the cores here).
     #[arg(long, default_value_t = 1)]
     threads: usize,
     /// Timed updates per round (the median is reported).
@@ -124,10 +128,18 @@ fn random_batches(sizes: &NetworkSizes, tasks: usize, rows: usize, dev: &Device)
 }
 
 /// Median seconds per full update and per discriminator step alone, over `updates` timed
-/// updates each.
-fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device) -> Result<(f64, f64)> {
+/// updates each, with the update on `threads` threads (one: also one gemm thread).
+fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device, threads: usize) -> Result<(f64, f64)> {
+    if threads == 1 {
+        return lfgp_policy::with_matmul_threads(1, || time_candle_on::<M>(args, tasks, dev, 1));
+    }
+    time_candle_on::<M>(args, tasks, dev, threads)
+}
+
+fn time_candle_on<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device, threads: usize) -> Result<(f64, f64)> {
     let sizes = args.sizes(tasks);
     let mut learner = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, dev)?;
+    learner.set_threads(threads);
     let (sac, disc) = random_batches(&sizes, tasks, args.batch, dev)?;
     for _ in 0..args.warmup {
         learner.update(&sac, &disc)?;
@@ -151,6 +163,42 @@ fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &
         disc_times.push(start.elapsed().as_secs_f64());
     }
     Ok((median(&mut times), median(&mut disc_times)))
+}
+
+/// Seconds per update of a learner on `args.threads` threads and of the same learner on one
+/// thread (one gemm thread too), timed update by update in alternation (`args.updates` pairs,
+/// the order swapped every pair), so both see the same machine: on a shared virtual machine the
+/// speed of one core moved by 2.5× within seconds. Returns (many, one), the times of each.
+fn time_alternating<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device) -> Result<(Vec<f64>, Vec<f64>)> {
+    let sizes = args.sizes(tasks);
+    let (sac, disc) = random_batches(&sizes, tasks, args.batch, dev)?;
+    let mut many = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, dev)?;
+    many.set_threads(args.threads);
+    let mut one = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, dev)?;
+    let timed = |learner: &mut Learner<M>, single: bool| -> Result<f64> {
+        let start = Instant::now();
+        if single {
+            lfgp_policy::with_matmul_threads(1, || learner.update(&sac, &disc))?;
+        } else {
+            learner.update(&sac, &disc)?;
+        }
+        Ok(start.elapsed().as_secs_f64())
+    };
+    for _ in 0..args.warmup {
+        timed(&mut many, false)?;
+        timed(&mut one, true)?;
+    }
+    let (mut t_many, mut t_one) = (Vec::new(), Vec::new());
+    for k in 0..args.updates {
+        if k % 2 == 0 {
+            t_many.push(timed(&mut many, false)?);
+            t_one.push(timed(&mut one, true)?);
+        } else {
+            t_one.push(timed(&mut one, true)?);
+            t_many.push(timed(&mut many, false)?);
+        }
+    }
+    Ok((t_many, t_one))
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -198,23 +246,26 @@ fn time_bc(args: &LearnerBenchArgs, dev: &Device) -> Result<f64> {
 /// Side of the reference matrix product.
 const PEAK_SIZE: usize = 256;
 
-/// The reference rate (GFLOP/s) the update is measured against: the median of timed
-/// 256×256×256 f32 products, on the CPU through the same kernel and threads as the networks'
-/// products ([`lfgp_policy::host_matmul`]), on CUDA through candle's matmul.
+/// The reference rate (GFLOP/s) the update is measured against: the fastest of 100 timed
+/// 256×256×256 f32 products (after 10 untimed), on the CPU through the same kernel and threads
+/// as the networks' products ([`lfgp_policy::host_matmul`]), on CUDA through candle's matmul.
+/// The fastest, not the median: each product takes about a millisecond, and on a shared
+/// machine a median of such short runs moved by 2× between runs of the same binary, while the
+/// fastest is the limit the machine shows when nothing interferes.
 fn peak_gflops(dev: &Device) -> Result<f64> {
     let n = PEAK_SIZE;
     let flop = 2.0 * (n * n * n) as f64;
     let mut g = Noise::from_seed(7);
-    let mut times = Vec::with_capacity(40);
+    let mut times = Vec::with_capacity(100);
     if dev.is_cpu() {
         let a = g.normal((n, n), DType::F32, &Device::Cpu)?.flatten_all()?.to_vec1::<f32>()?;
         let b = g.normal((n, n), DType::F32, &Device::Cpu)?.flatten_all()?.to_vec1::<f32>()?;
         let mut c = vec![0f32; n * n];
         let (am, bm) = (lfgp_policy::HostMat::new(&a, n, n)?, lfgp_policy::HostMat::new(&b, n, n)?);
-        for round in 0..45 {
+        for round in 0..110 {
             let start = Instant::now();
             lfgp_policy::host_matmul(&mut c, false, am, bm)?;
-            if round >= 5 {
+            if round >= 10 {
                 times.push(start.elapsed().as_secs_f64());
             }
         }
@@ -222,18 +273,55 @@ fn peak_gflops(dev: &Device) -> Result<f64> {
     } else {
         let a = g.normal((n, n), DType::F32, dev)?;
         let b = g.normal((n, n), DType::F32, dev)?;
-        for round in 0..45 {
+        for round in 0..110 {
             dev.synchronize()?;
             let start = Instant::now();
             let c = a.matmul(&b)?;
             dev.synchronize()?;
-            if round >= 5 {
+            if round >= 10 {
                 times.push(start.elapsed().as_secs_f64());
             }
             drop(c);
         }
     }
-    Ok(flop / median(&mut times) / 1e9)
+    Ok(flop / times.iter().copied().fold(f64::INFINITY, f64::min) / 1e9)
+}
+
+/// How much more arithmetic `threads` cores give than one: `threads` independent 256³ f32
+/// products per round, one per thread (one gemm thread each), against the same products on one
+/// thread, as total throughput (fastest of 5 rounds each). `threads` when every core is a core
+/// of its own; about 1 when the cores share one physical core's arithmetic (virtual machines
+/// whose vCPUs are hyper-threads of one core), in which case no update can run `threads`× faster.
+fn core_scaling(threads: usize) -> Result<f64> {
+    let n = PEAK_SIZE;
+    let mut g = Noise::from_seed(8);
+    let a = g.normal((n, n), DType::F32, &Device::Cpu)?.flatten_all()?.to_vec1::<f32>()?;
+    let b = g.normal((n, n), DType::F32, &Device::Cpu)?.flatten_all()?.to_vec1::<f32>()?;
+    let products = |count: usize| -> Result<()> {
+        let (am, bm) = (lfgp_policy::HostMat::new(&a, n, n)?, lfgp_policy::HostMat::new(&b, n, n)?);
+        let mut c = vec![0f32; n * n];
+        lfgp_policy::with_matmul_threads(1, || (0..count).try_for_each(|_| lfgp_policy::host_matmul(&mut c, false, am, bm)))?;
+        std::hint::black_box(&c);
+        Ok(())
+    };
+    const PER_THREAD: usize = 40;
+    let best = |run: &dyn Fn() -> Result<()>| -> Result<f64> {
+        let mut fastest = f64::INFINITY;
+        for _ in 0..5 {
+            let start = Instant::now();
+            run()?;
+            fastest = fastest.min(start.elapsed().as_secs_f64());
+        }
+        Ok(fastest)
+    };
+    let one = best(&|| products(PER_THREAD))?;
+    let many = best(&|| {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads).map(|_| s.spawn(|| products(PER_THREAD))).collect();
+            handles.into_iter().try_for_each(|h| h.join().map_err(|_| anyhow::anyhow!("a gemm thread panicked"))?)
+        })
+    })?;
+    Ok(threads as f64 * one / many)
 }
 
 /// Runs the PyTorch reference once; returns its updates per second.
@@ -283,10 +371,9 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
     }
     // candle sizes its rayon pool (matmul) and its own pool (large elementwise ops) from these on
     // first use; nothing in this process has touched candle yet.
-    // SAFETY: single-threaded here; no other thread reads the environment concurrently.
-    unsafe {
-        std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-        std::env::set_var("CANDLE_NUM_THREADS", args.threads.to_string());
+    for (var, value) in lfgp_learner::parallel::thread_environment(args.threads) {
+        // SAFETY: single-threaded here; no other thread reads the environment concurrently.
+        unsafe { std::env::set_var(var, value) };
     }
     let script = std::env::temp_dir().join(format!("lfgp-torch-learner-{}.py", std::process::id()));
     if args.vs_torch {
@@ -299,15 +386,41 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
     }
     let dev = args.device()?;
     let (mut candle_rates, mut torch_rates) = (Vec::new(), Vec::new());
+    // On several threads, every round also times the update on one thread, alternating update by
+    // update with the same update on every thread: on a shared machine the speed drifts by more
+    // than the gain between runs minutes (or seconds) apart.
+    let compare_one = args.threads > 1 && dev.is_cpu() && !matches!(args.method, Method::Bc);
+    let (mut one_rates, mut ratios, mut scalings) = (Vec::new(), Vec::new(), Vec::new());
     for round in 1..=args.rounds {
-        let (secs, disc_secs) = match args.method {
-            Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6, &dev)?,
-            Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1, &dev)?,
-            Method::Bc => (time_bc(&args, &dev)?, f64::NAN),
+        let time = |threads: usize| -> Result<(f64, f64)> {
+            Ok(match args.method {
+                Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6, &dev, threads)?,
+                Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1, &dev, threads)?,
+                Method::Bc => (time_bc(&args, &dev)?, f64::NAN),
+            })
         };
+        let (secs, disc_secs) = time(args.threads)?;
         let disc = if disc_secs.is_nan() { String::new() } else { format!(" discriminator_ms={:.2}", disc_secs * 1e3) };
         println!("candle round={round} median_ms={:.2}{disc} updates_per_s={:.3}", secs * 1e3, 1.0 / secs);
         candle_rates.push(1.0 / secs);
+        if compare_one {
+            let (mut many, mut one) = match args.method {
+                Method::Lfgp => time_alternating::<lfgp_policy::MultitaskActorCritic>(&args, 6, &dev)?,
+                _ => time_alternating::<lfgp_policy::DacNets>(&args, 1, &dev)?,
+            };
+            let mut pair_ratios: Vec<f64> = one.iter().zip(&many).map(|(o, m)| o / m).collect();
+            let (many, one, ratio) = (median(&mut many), median(&mut one), median(&mut pair_ratios));
+            let scaling = core_scaling(args.threads)?;
+            println!(
+                "alternating round={round} threads={} median_ms={:.2} threads=1 median_ms={:.2} vs_one_thread={ratio:.3} core_scaling={scaling:.2}",
+                args.threads,
+                many * 1e3,
+                one * 1e3,
+            );
+            one_rates.push(1.0 / one);
+            ratios.push(ratio);
+            scalings.push(scaling);
+        }
         if args.vs_torch {
             let rate = time_torch(&args, &script);
             if rate.is_err() {
@@ -334,6 +447,14 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
         args.disc_hidden,
         gflops / peak
     );
+    if compare_one {
+        line += &format!(
+            " one_thread_updates_per_s={:.3} vs_one_thread={:.3} core_scaling={:.2}",
+            median(&mut one_rates),
+            median(&mut ratios),
+            median(&mut scalings)
+        );
+    }
     if args.vs_torch {
         let torch = median(&mut torch_rates);
         line += &format!(" torch_updates_per_s={torch:.3} vs_torch={:.3}", candle / torch);

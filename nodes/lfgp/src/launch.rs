@@ -215,7 +215,7 @@ fn finish(s: &RunSettings, recorder: &Recorder, summary: &RunSummary, collected:
     let last = recorder.last();
     let main_rate = last.and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
     println!(
-        "launch method={} main_task={} env_steps={} updates={} evaluations={} main_success_rate={} collect_s={:.1} total_s={:.1}{}",
+        "launch method={} main_task={} env_steps={} updates={} evaluations={} main_success_rate={} collect_s={:.1} total_s={:.1}{}{}",
         s.method.name(),
         s.main.name(),
         summary.env_steps,
@@ -224,6 +224,7 @@ fn finish(s: &RunSettings, recorder: &Recorder, summary: &RunSummary, collected:
         main_rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into()),
         collected,
         started.elapsed().as_secs_f64(),
+        summary.steps_per_s_with_updates().map(|r| format!(" env_steps_per_s_with_updates={r:.1}")).unwrap_or_default(),
         if summary.stopped { " stopped=true" } else { "" }
     );
     Ok(ExitCode::SUCCESS)

@@ -1,8 +1,10 @@
-//! Integration tests of the learning core: gradients, losses, the optimizer, exact resume.
+//! Integration tests of the learning core: gradients, losses, the optimizer, updates on
+//! several threads, exact resume.
 //! One test binary for the crate (each module was its own binary before): the build links
 //! the crate and its dependencies once.
 
 mod gradients;
 mod losses;
 mod optimizer;
+mod parallel;
 mod resume;

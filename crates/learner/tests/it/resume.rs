@@ -1,5 +1,6 @@
 //! Exact resume: on the CPU, N updates straight equal N/2 updates, save, load into a fresh
-//! learner, N/2 more — bit for bit, for every tensor in the checkpoint and the RNG stream.
+//! learner, N/2 more — bit for bit, for every tensor in the checkpoint and the RNG stream, on one
+//! update thread and on two (the resumed learner runs on the same count).
 
 use candle_core::{DType, Device, Tensor};
 use lfgp_learner::{DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, SacBatch};
@@ -38,12 +39,13 @@ fn snapshot<M: LearnerNetworks>(l: &Learner<M>) -> Vec<(String, Vec<u32>)> {
     out
 }
 
-fn run<M: LearnerNetworks>(tasks: usize) {
+fn run<M: LearnerNetworks>(tasks: usize, threads: usize) {
     const N: u64 = 6;
     let dev = Device::Cpu;
     let cfg = LearnerConfig::default();
     let sizes = NetworkSizes { tasks, ..SIZES };
     let mut straight = Learner::<M>::new(sizes, cfg, 42, DType::F32, &dev).unwrap();
+    straight.set_threads(threads);
     straight.set_scheduler_state(b"{\"q\":[1,2]}".to_vec());
     for k in 0..N {
         let (s, d) = batches(k, tasks, 5);
@@ -52,6 +54,7 @@ fn run<M: LearnerNetworks>(tasks: usize) {
     }
 
     let mut first = Learner::<M>::new(sizes, cfg, 42, DType::F32, &dev).unwrap();
+    first.set_threads(threads);
     first.set_scheduler_state(b"{\"q\":[1,2]}".to_vec());
     for k in 0..N / 2 {
         let (s, d) = batches(k, tasks, 5);
@@ -63,6 +66,7 @@ fn run<M: LearnerNetworks>(tasks: usize) {
     first.save(&dir).unwrap();
     drop(first);
     let mut resumed = Learner::<M>::load(&dir, &dev).unwrap();
+    resumed.set_threads(threads);
     assert_eq!(resumed.counters().updates, N / 2);
     assert_eq!(resumed.counters().env_steps, 1234);
     assert_eq!(resumed.scheduler_state(), b"{\"q\":[1,2]}");
@@ -85,12 +89,14 @@ fn run<M: LearnerNetworks>(tasks: usize) {
 
 #[test]
 fn lfgp_resume_is_bit_exact() {
-    run::<lfgp_policy::MultitaskActorCritic>(3);
+    run::<lfgp_policy::MultitaskActorCritic>(3, 1);
+    run::<lfgp_policy::MultitaskActorCritic>(3, 2);
 }
 
 #[test]
 fn dac_resume_is_bit_exact() {
-    run::<lfgp_policy::DacNets>(1);
+    run::<lfgp_policy::DacNets>(1, 1);
+    run::<lfgp_policy::DacNets>(1, 2);
 }
 
 #[test]

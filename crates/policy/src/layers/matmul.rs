@@ -104,8 +104,28 @@ pub fn multiply_adds_on_this_thread() -> u64 {
     MULTIPLY_ADDS.with(|c| c.get())
 }
 
+thread_local! {
+    /// The gemm threads of [`host_matmul`] on this thread, when set by [`with_matmul_threads`].
+    static MATMUL_THREADS: std::cell::Cell<Option<usize>> = const { std::cell::Cell::new(None) };
+}
+
+/// Runs `f` with [`host_matmul`] on this thread using `threads` gemm threads instead of candle's
+/// count. The learner's data-parallel workers run their row chunks with 1, so that two workers
+/// do not also split every product between them.
+pub fn with_matmul_threads<R>(threads: usize, f: impl FnOnce() -> R) -> R {
+    struct Restore(Option<usize>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            MATMUL_THREADS.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(MATMUL_THREADS.with(|c| c.replace(Some(threads.max(1)))));
+    f()
+}
+
 /// `dst ← a·b` (or `dst ← dst + a·b` with `accumulate`) for `a` `m × k`, `b` `k × n` and `dst`
-/// the row-major `m × n` values in `dst[..m · n]`, with candle's gemm kernels and thread count.
+/// the row-major `m × n` values in `dst[..m · n]`, with candle's gemm kernels and thread count
+/// (or the count of an enclosing [`with_matmul_threads`]).
 /// Transposed operands are read in place.
 pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_, T>, b: HostMat<'_, T>) -> Result<()> {
     let ((m, k), (k2, n)) = (a.dims(), b.dims());
@@ -127,7 +147,7 @@ pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_,
     MULTIPLY_ADDS.with(|c| c.set(c.get() + (m * k * n) as u64));
     let (a_rs, a_cs) = a.strides();
     let (b_rs, b_cs) = b.strides();
-    let threads = candle_core::utils::get_num_threads();
+    let threads = MATMUL_THREADS.with(|c| c.get()).unwrap_or_else(candle_core::utils::get_num_threads);
     let parallelism = if threads > 1 { ::gemm::Parallelism::Rayon(threads) } else { ::gemm::Parallelism::None };
     // SAFETY: the destination holds m·n values (checked), written row-major with strides (n, 1);
     // `a` reads only indices i·a_rs + p·a_cs < rows·cols ≤ data.len() for i < m, p < k (the

@@ -6,7 +6,7 @@ mod matmul;
 mod ops;
 mod tanh;
 
-pub use matmul::{HostFloat, HostMat, host_matmul, multiply_adds_on_this_thread};
+pub use matmul::{HostFloat, HostMat, host_matmul, multiply_adds_on_this_thread, with_matmul_threads};
 pub use ops::{add_row, mul_row, tanh};
 pub use tanh::tanh_f32_in_place;
 
