@@ -44,10 +44,7 @@ pub use learner::{
     zero_absorbing_actions,
 };
 pub use optimizer::{Adam, AdamConfig, StepReport, hard_update, polyak_update};
-pub use sac::{
-    ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState, actor_losses, actor_losses_part, check_batch, critic_loss,
-    critic_loss_part,
-};
+pub use sac::{ActorLosses, CriticLoss, SacBatch, SacConfig, SacMetrics, SacState, actor_losses, check_batch, critic_loss};
 
 pub mod bc;
 pub mod cost;

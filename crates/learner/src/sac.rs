@@ -188,7 +188,7 @@ impl SacState {
                 action: parallel::rows_of(&batch.action, 0, rows)?,
                 next_obs: parallel::rows_of(&batch.next_obs, 0, rows)?,
             };
-            let loss = critic_loss_part(
+            let loss = critic_loss(
                 model,
                 &part,
                 &parallel::rows_of(rewards, 0, rows)?,
@@ -211,7 +211,7 @@ impl SacState {
         let actor = parallel::run_parts(parts.len(), |i| {
             let rows = parts[i];
             let obs = parallel::rows_of(&batch.obs, 0, rows)?;
-            let losses = actor_losses_part(model, &obs, log_alpha, &parallel::rows_of(&eps, 1, rows)?, cfg.target_entropy, n)?;
+            let losses = actor_losses(model, &obs, log_alpha, &parallel::rows_of(&eps, 1, rows)?, cfg.target_entropy, n)?;
             let grads = (&losses.policy_loss + &losses.alpha_loss)?.backward()?;
             Ok(([scalar(&losses.policy_loss)?, scalar(&losses.alpha_loss)?, scalar(&losses.log_prob.sum_all()?)?], grads))
         })?;
@@ -254,21 +254,10 @@ pub struct CriticLoss {
 }
 
 /// The critic loss for rewards `(n, T)`, temperatures `alpha` `(T, 1)` (detached) and
-/// next-action noise `eps_next` `(T, n, A)`.
+/// next-action noise `eps_next` `(T, n, A)`, on a batch or on a part of a batch of `batch_rows`
+/// rows: the sum over its rows divided by `batch_rows`, so the parts' losses add up to the whole
+/// batch's (pass `batch.rows()` for a whole batch).
 pub fn critic_loss<M: ActorCritic>(
-    model: &M,
-    batch: &SacBatch,
-    rewards: &Tensor,
-    alpha: &Tensor,
-    eps_next: &Tensor,
-    gamma: f64,
-) -> Result<CriticLoss> {
-    critic_loss_part(model, batch, rewards, alpha, eps_next, gamma, batch.rows())
-}
-
-/// [`critic_loss`] on a part of a batch of `batch_rows` rows: the sum over the part's rows
-/// divided by the whole batch's, so the parts' losses add up to the whole batch's.
-pub fn critic_loss_part<M: ActorCritic>(
     model: &M,
     batch: &SacBatch,
     rewards: &Tensor,
@@ -314,14 +303,9 @@ pub struct ActorLosses {
 }
 
 /// The policy and temperature losses on observations `(n, obs_dim)` with policy noise `eps`
-/// `(T, n, A)`. The trunk and the critic are read through detached weights.
-pub fn actor_losses<M: ActorCritic>(model: &M, obs: &Tensor, log_alpha: &Tensor, eps: &Tensor, target_entropy: f64) -> Result<ActorLosses> {
-    actor_losses_part(model, obs, log_alpha, eps, target_entropy, obs.dims()[0])
-}
-
-/// [`actor_losses`] on a part of a batch of `batch_rows` rows, normalised by the whole batch
-/// like [`critic_loss_part`].
-pub fn actor_losses_part<M: ActorCritic>(
+/// `(T, n, A)`, normalised by `batch_rows` like [`critic_loss`] (`n` for a whole batch). The
+/// trunk and the critic are read through detached weights.
+pub fn actor_losses<M: ActorCritic>(
     model: &M,
     obs: &Tensor,
     log_alpha: &Tensor,

@@ -124,7 +124,7 @@ fn critic_loss_matches_finite_differences() {
     }
     let alpha = Tensor::new(&[[0.2f64], [0.05]], &Device::Cpu).unwrap();
     let eps_next = noise.normal((2, 3, 2), DType::F64, &Device::Cpu).unwrap();
-    let critic = critic_loss(&net, &batch, &rewards, &alpha, &eps_next, 0.99).unwrap();
+    let critic = critic_loss(&net, &batch, &rewards, &alpha, &eps_next, 0.99, batch.rows()).unwrap();
     let grads = critic.loss.backward().unwrap();
     // The targets y are constants of the critic step; the trunk also feeds the (detached) next
     // actions, so the finite difference holds y fixed as the update does.
@@ -150,13 +150,13 @@ fn policy_and_temperature_losses_match_finite_differences() {
     let (batch, _) = tiny_batch(&mut noise, 3);
     let log_alpha = Var::from_tensor(&Tensor::new(&[-1.5f64, -3.0], &Device::Cpu).unwrap()).unwrap();
     let eps = noise.normal((2, 3, 2), DType::F64, &Device::Cpu).unwrap();
-    let losses = actor_losses(&net, &batch.obs, log_alpha.as_tensor(), &eps, -2.0).unwrap();
+    let losses = actor_losses(&net, &batch.obs, log_alpha.as_tensor(), &eps, -2.0, batch.rows()).unwrap();
     let grads = (&losses.policy_loss + &losses.alpha_loss).unwrap().backward().unwrap();
     // Only the policy heads and log α are reached: the trunk and the critic are detached.
     assert!(net.critic_vars().iter().all(|(_, v)| grads.get(v.as_tensor()).is_none()));
-    let policy_loss = || scalar(&actor_losses(&net, &batch.obs, log_alpha.as_tensor(), &eps, -2.0).unwrap().policy_loss);
+    let policy_loss = || scalar(&actor_losses(&net, &batch.obs, log_alpha.as_tensor(), &eps, -2.0, batch.rows()).unwrap().policy_loss);
     check(&net.policy_vars(), &grads, policy_loss, 1e-8);
     // The α loss holds log π fixed (detached), so its FD is taken with the policy unchanged.
-    let alpha_loss = || scalar(&actor_losses(&net, &batch.obs, log_alpha.as_tensor(), &eps, -2.0).unwrap().alpha_loss);
+    let alpha_loss = || scalar(&actor_losses(&net, &batch.obs, log_alpha.as_tensor(), &eps, -2.0, batch.rows()).unwrap().alpha_loss);
     check(&[("log_alpha".into(), log_alpha.clone())], &grads, alpha_loss, 1e-8);
 }

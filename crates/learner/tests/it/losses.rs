@@ -208,10 +208,10 @@ fn sac_losses_by_hand() {
 
     let t3 = |e: [[[f64; 2]; 2]; 2]| Tensor::new(&e, &dev()).unwrap();
     let alpha_t = Tensor::new(&[[alpha[0]], [alpha[1]]], &dev()).unwrap();
-    let got = critic_loss(&net, &batch, &t2(&[&rewards[0], &rewards[1]]), &alpha_t, &t3(eps_next), gamma).unwrap();
+    let got = critic_loss(&net, &batch, &t2(&[&rewards[0], &rewards[1]]), &alpha_t, &t3(eps_next), gamma, batch.rows()).unwrap();
     assert!((scalar(&got.loss) - critic).abs() < 1e-12, "critic {} vs {critic}", scalar(&got.loss));
     let log_alpha = Tensor::new(&[alpha[0].ln(), alpha[1].ln()], &dev()).unwrap();
-    let got = actor_losses(&net, &obs, &log_alpha, &t3(eps), -4.0).unwrap();
+    let got = actor_losses(&net, &obs, &log_alpha, &t3(eps), -4.0, obs.dims()[0]).unwrap();
     assert!((scalar(&got.policy_loss) - policy).abs() < 1e-12, "policy {} vs {policy}", scalar(&got.policy_loss));
     assert!((scalar(&got.alpha_loss) - temperature).abs() < 1e-12, "alpha {} vs {temperature}", scalar(&got.alpha_loss));
 }

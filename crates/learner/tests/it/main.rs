@@ -3,6 +3,7 @@
 //! One test binary for the crate (each module was its own binary before): the build links
 //! the crate and its dependencies once.
 
+mod batches;
 mod gradients;
 mod losses;
 mod optimizer;

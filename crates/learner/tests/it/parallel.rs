@@ -3,9 +3,9 @@
 //! (checked in f64, every weight, optimizer moment and metric), is bit for bit the same from run
 //! to run at a given thread count, and draws exactly the same noise.
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Device};
 use lfgp_learner::{DiscBatch, Learner, LearnerConfig, LearnerNetworks, NetworkSizes, SacBatch, UpdateMetrics};
-use lfgp_policy::{DacNets, MultitaskActorCritic, Noise, multiply_adds_on_this_thread};
+use lfgp_policy::{DacNets, MultitaskActorCritic, multiply_adds_on_this_thread};
 
 const SIZES: NetworkSizes = NetworkSizes { obs_dim: 6, action_dim: 2, hidden: 8, disc_hidden: 7, tasks: 3 };
 /// Odd, so the parts differ in length.
@@ -13,22 +13,7 @@ const ROWS: usize = 7;
 const UPDATES: u64 = 4;
 
 fn batches(k: u64, tasks: usize) -> (SacBatch, DiscBatch) {
-    let mut g = Noise::from_seed(500 + k);
-    let dev = Device::Cpu;
-    let obs = |g: &mut Noise| {
-        let o = g.normal((ROWS, SIZES.obs_dim - 1), DType::F64, &dev).unwrap();
-        let flag = Tensor::from_vec((0..ROWS).map(|r| if r == 3 { 1.0f64 } else { 0.0 }).collect::<Vec<_>>(), (ROWS, 1), &dev).unwrap();
-        Tensor::cat(&[o, flag], 1).unwrap()
-    };
-    let act = |g: &mut Noise| g.uniform((ROWS, SIZES.action_dim), DType::F64, &dev).unwrap().affine(2.0, -1.0).unwrap();
-    let sac = SacBatch { obs: obs(&mut g), action: act(&mut g), next_obs: obs(&mut g) };
-    let disc = DiscBatch {
-        policy_obs: obs(&mut g),
-        policy_action: act(&mut g),
-        expert_obs: (0..tasks).map(|_| obs(&mut g)).collect(),
-        expert_action: (0..tasks).map(|_| act(&mut g)).collect(),
-    };
-    (sac, disc)
+    crate::batches::batches(500 + k, SIZES, tasks, ROWS, 3, DType::F64)
 }
 
 /// Every checkpoint tensor (weights, targets, optimizer moments, temperatures) as f64, sorted

@@ -4,29 +4,12 @@
 
 use candle_core::{DType, Device, Tensor};
 use lfgp_learner::{DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, SacBatch};
-use lfgp_policy::Noise;
 
 const SIZES: NetworkSizes = NetworkSizes { obs_dim: 6, action_dim: 2, hidden: 8, disc_hidden: 7, tasks: 3 };
 
-/// The batches of update `k`: drawn from their own stream so they do not depend on the learner.
+/// The batches of update `k`, with row 0 absorbing.
 fn batches(k: u64, tasks: usize, rows: usize) -> (SacBatch, DiscBatch) {
-    let mut g = Noise::from_seed(1000 + k);
-    let dev = Device::Cpu;
-    let obs = |g: &mut Noise| {
-        // Last column is the absorbing flag: mark row 0 absorbing so the zeroing path runs.
-        let o = g.normal((rows, SIZES.obs_dim - 1), DType::F32, &dev).unwrap();
-        let flag = Tensor::from_vec((0..rows).map(|r| if r == 0 { 1.0f32 } else { 0.0 }).collect::<Vec<_>>(), (rows, 1), &dev).unwrap();
-        Tensor::cat(&[o, flag], 1).unwrap()
-    };
-    let act = |g: &mut Noise| g.uniform((rows, SIZES.action_dim), DType::F32, &dev).unwrap().affine(2.0, -1.0).unwrap();
-    let sac = SacBatch { obs: obs(&mut g), action: act(&mut g), next_obs: obs(&mut g) };
-    let disc = DiscBatch {
-        policy_obs: obs(&mut g),
-        policy_action: act(&mut g),
-        expert_obs: (0..tasks).map(|_| obs(&mut g)).collect(),
-        expert_action: (0..tasks).map(|_| act(&mut g)).collect(),
-    };
-    (sac, disc)
+    crate::batches::batches(1000 + k, SIZES, tasks, rows, 0, DType::F32)
 }
 
 fn snapshot<M: LearnerNetworks>(l: &Learner<M>) -> Vec<(String, Vec<u32>)> {
