@@ -59,6 +59,39 @@ pub struct LearnerBenchArgs {
     /// `cpu`, or `cuda` / `cuda:N` (a build with `--features cuda`).
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Hold a replay buffer of this many transitions (360-step episodes of random observations)
+    /// while timing, so `peak_rss_mb` shows the learner's memory with its replay (the paper's
+    /// capacity: 4000000).
+    #[arg(long, default_value_t = 0)]
+    replay: usize,
+}
+
+/// A replay buffer of `transitions` random transitions in 360-step episodes.
+fn filled_replay(transitions: usize) -> Result<lfgp_learner::replay::ReplayBuffer> {
+    let mut replay = lfgp_learner::replay::ReplayBuffer::new(transitions.max(1))?;
+    let mut g = Noise::from_seed(11);
+    let dim = lfgp_core::OBS_DIM;
+    let mut obs = g.normal(dim, DType::F32, &Device::Cpu)?.to_vec1::<f32>()?;
+    let action = [0.1f32, -0.2, 0.3, 1.0];
+    for k in 0..transitions {
+        // A cheap next state: the same random vector shifted, new at every episode start.
+        let mut next = obs.clone();
+        next.rotate_left(1);
+        replay.push(&obs, &action, &next)?;
+        obs = next;
+        if (k + 1) % lfgp_core::EPISODE_STEPS as usize == 0 {
+            replay.end_episode(0);
+            obs = g.normal(dim, DType::F32, &Device::Cpu)?.to_vec1::<f32>()?;
+        }
+    }
+    Ok(replay)
+}
+
+/// The process's peak resident memory (VmHWM) in MB, where the system tells it.
+fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 impl LearnerBenchArgs {
@@ -385,6 +418,7 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
         println!("machine load_average={} cpus={cpus}", load.split_whitespace().take(3).collect::<Vec<_>>().join(","));
     }
     let dev = args.device()?;
+    let replay = if args.replay > 0 { Some(filled_replay(args.replay)?) } else { None };
     let (mut candle_rates, mut torch_rates) = (Vec::new(), Vec::new());
     // On several threads, every round also times the update on one thread, alternating update by
     // update with the same update on every thread: on a shared machine the speed drifts by more
@@ -454,6 +488,12 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
             median(&mut ratios),
             median(&mut scalings)
         );
+    }
+    if let Some(replay) = &replay {
+        line += &format!(" replay_transitions={} replay_mb={:.1}", replay.len(), replay.allocated_bytes() as f64 / 1e6);
+    }
+    if let Some(rss) = peak_rss_mb() {
+        line += &format!(" peak_rss_mb={rss:.1}");
     }
     if args.vs_torch {
         let torch = median(&mut torch_rates);
