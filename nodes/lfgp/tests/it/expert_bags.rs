@@ -110,6 +110,10 @@ fn guided_play_over_dds_records_labelled_commands_and_intentions() {
             &[
                 "expert",
                 "--live",
+                // Discovery of the reset service took over the default 20 s once on a loaded
+                // 2-core CI run (the other interop tests start DDS participants beside it).
+                "--live-timeout-s",
+                "60",
                 "--main-task",
                 "reach",
                 "--pairs-per-task",
