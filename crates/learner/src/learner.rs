@@ -305,13 +305,12 @@ impl<M: LearnerNetworks> Learner<M> {
                 let mix_part = (0..t).map(|k| crate::parallel::rows_of(&mix, 0, (k * n + rows.0, rows.1))).collect::<Result<Vec<_>>>()?;
                 disc.loss_and_grads_part(&part(&policy)?, &expert_part, &Tensor::cat(&mix_part, 0)?, lambda, n)
             })?;
+            // Every part names the same variables in the same order.
             let mut grads = Vec::with_capacity(steps[0].grads.len());
-            for (j, (name, first)) in steps[0].grads.iter().enumerate() {
-                let mut sum = first.clone();
-                for s in &steps[1..] {
-                    sum = (sum + &s.grads[j].1)?;
+            for (j, (name, _)) in steps[0].grads.iter().enumerate() {
+                if let Some(sum) = crate::parallel::sum_in_order(steps.iter().map(|s| &s.grads[j].1))? {
+                    grads.push((name.clone(), sum));
                 }
-                grads.push((name.clone(), sum));
             }
             self.disc_opt.step_named(&grads)?;
             let total = |f: fn(&crate::DiscriminatorGrads) -> f64| steps.iter().map(f).sum::<f64>();

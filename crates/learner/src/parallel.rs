@@ -69,19 +69,24 @@ pub fn rows_of(t: &Tensor, dim: usize, (start, len): (usize, usize)) -> Result<T
     Ok(t.narrow(dim, start, len)?)
 }
 
+/// The sum of `terms` in their order, or `None` when there are none.
+pub fn sum_in_order<'a>(terms: impl IntoIterator<Item = &'a Tensor>) -> Result<Option<Tensor>> {
+    let mut sum: Option<Tensor> = None;
+    for t in terms {
+        sum = Some(match sum {
+            None => t.clone(),
+            Some(acc) => (acc + t)?,
+        });
+    }
+    Ok(sum)
+}
+
 /// The gradient of each variable summed over the parts' stores, in part order; variables no
 /// part reached are left out (an optimizer skips them).
 pub fn summed_grads(vars: &[(String, Var)], stores: &[GradStore]) -> Result<Vec<(String, Tensor)>> {
     let mut out = Vec::with_capacity(vars.len());
     for (name, var) in vars {
-        let mut sum: Option<Tensor> = None;
-        for g in stores.iter().filter_map(|s| s.get(var.as_tensor())) {
-            sum = Some(match sum {
-                None => g.clone(),
-                Some(acc) => (acc + g)?,
-            });
-        }
-        if let Some(g) = sum {
+        if let Some(g) = sum_in_order(stores.iter().filter_map(|s| s.get(var.as_tensor())))? {
             out.push((name.clone(), g));
         }
     }

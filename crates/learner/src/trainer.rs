@@ -457,11 +457,7 @@ impl OnlineTrainer {
             AnyLearner::Lfgp(l) => l.sizes().tasks,
             AnyLearner::Dac(_) => 1,
         };
-        let tensors: std::collections::HashMap<String, Tensor> = self
-            .tensors_with_normalizer()?
-            .into_iter()
-            .filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t)))
-            .collect();
+        let tensors: std::collections::HashMap<String, Tensor> = actor_tensors(self.tensors_with_normalizer()?).collect();
         lfgp_policy::PolicyActor::from_tensors(&tensors, tasks).map_err(|e| LearnerError::Checkpoint(format!("the actor: {e:#}")))
     }
 
@@ -581,12 +577,12 @@ fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
 /// The acting tensors among a learner's checkpoint tensors (`net/trunk.*`, `net/policy.*`),
 /// renamed without the `net/` prefix and serialised as safetensors.
 pub fn actor_safetensors_from(tensors: Vec<(String, Tensor)>) -> Result<Vec<u8>> {
-    serialise_sorted(
-        tensors
-            .into_iter()
-            .filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t)))
-            .collect(),
-    )
+    serialise_sorted(actor_tensors(tensors).collect())
+}
+
+/// The acting tensors among `net/…` checkpoint tensors, named without the prefix.
+fn actor_tensors(tensors: Vec<(String, Tensor)>) -> impl Iterator<Item = (String, Tensor)> {
+    tensors.into_iter().filter_map(|(name, t)| name.strip_prefix("net/").filter(|n| is_actor_tensor(n)).map(|n| (n.to_string(), t)))
 }
 
 /// Whether a network tensor belongs to the acting policy: the trunk, the policy heads and the

@@ -477,7 +477,7 @@ mod tests {
                 if step.explored || step.trainer.updates() == 0 {
                     return Ok(());
                 }
-                let published = PolicyActor::from_safetensors(&step.trainer.actor_safetensors()?, step.trainer.actor()?.tasks())?;
+                let published = PolicyActor::from_safetensors(&step.trainer.actor_safetensors()?, step.actor.tasks())?;
                 let acting = step.actor.mean_action(step.obs, step.head)?;
                 assert_eq!(
                     acting,

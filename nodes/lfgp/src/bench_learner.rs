@@ -161,18 +161,11 @@ fn random_batches(sizes: &NetworkSizes, tasks: usize, rows: usize, dev: &Device)
 }
 
 /// Median seconds per full update and per discriminator step alone, over `updates` timed
-/// updates each, with the update on `threads` threads (one: also one gemm thread).
-fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device, threads: usize) -> Result<(f64, f64)> {
-    if threads == 1 {
-        return lfgp_policy::with_matmul_threads(1, || time_candle_on::<M>(args, tasks, dev, 1));
-    }
-    time_candle_on::<M>(args, tasks, dev, threads)
-}
-
-fn time_candle_on<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device, threads: usize) -> Result<(f64, f64)> {
+/// updates each.
+fn time_candle<M: LearnerNetworks>(args: &LearnerBenchArgs, tasks: usize, dev: &Device) -> Result<(f64, f64)> {
     let sizes = args.sizes(tasks);
     let mut learner = Learner::<M>::new(sizes, LearnerConfig::default(), 0, DType::F32, dev)?;
-    learner.set_threads(threads);
+    learner.set_threads(args.threads);
     let (sac, disc) = random_batches(&sizes, tasks, args.batch, dev)?;
     for _ in 0..args.warmup {
         learner.update(&sac, &disc)?;
@@ -426,14 +419,11 @@ pub fn run(args: LearnerBenchArgs) -> Result<ExitCode> {
     let compare_one = args.threads > 1 && dev.is_cpu() && !matches!(args.method, Method::Bc);
     let (mut one_rates, mut ratios, mut scalings) = (Vec::new(), Vec::new(), Vec::new());
     for round in 1..=args.rounds {
-        let time = |threads: usize| -> Result<(f64, f64)> {
-            Ok(match args.method {
-                Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6, &dev, threads)?,
-                Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1, &dev, threads)?,
-                Method::Bc => (time_bc(&args, &dev)?, f64::NAN),
-            })
+        let (secs, disc_secs) = match args.method {
+            Method::Lfgp => time_candle::<lfgp_policy::MultitaskActorCritic>(&args, 6, &dev)?,
+            Method::Dac => time_candle::<lfgp_policy::DacNets>(&args, 1, &dev)?,
+            Method::Bc => (time_bc(&args, &dev)?, f64::NAN),
         };
-        let (secs, disc_secs) = time(args.threads)?;
         let disc = if disc_secs.is_nan() { String::new() } else { format!(" discriminator_ms={:.2}", disc_secs * 1e3) };
         println!("candle round={round} median_ms={:.2}{disc} updates_per_s={:.3}", secs * 1e3, 1.0 / secs);
         candle_rates.push(1.0 / secs);
