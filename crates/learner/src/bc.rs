@@ -147,16 +147,30 @@ impl<N: ActorCritic> BcLearner<N> {
     }
 
     /// The BC loss of one batch per task (`batches[i]` from task i's expert data), through the
-    /// weights `view`: Σ_i mean((tanh(μ_i(s)) − a)²).
+    /// weights `view`: Σ_i mean((tanh(μ_i(s)) − a)²). With several tasks whose batches have the
+    /// same length (every update's), the trunk runs once over all their rows and the stacked
+    /// heads once over every task's own rows; otherwise task by task, each batch through its
+    /// own head only.
     pub fn loss(&self, batches: &[Batch], view: Weights) -> Result<Tensor> {
         if batches.len() != self.net.tasks() {
             return Err(LearnerError::Batch(format!("{} task batches for a {}-task network", batches.len(), self.net.tasks())));
         }
+        if let Some(task) = batches.iter().position(|b| b.is_empty()) {
+            return Err(LearnerError::Batch(format!("the batch of task {task} is empty")));
+        }
+        let rows = batches[0].len();
+        if batches.len() > 1 && batches.iter().all(|b| b.len() == rows) {
+            let t = batches.len();
+            let obs: Vec<f32> = batches.iter().flat_map(|b| b.obs.iter().copied()).collect();
+            let actions: Vec<f32> = batches.iter().flat_map(|b| b.actions.iter().copied()).collect();
+            let features = self.net.features(&self.upload(&obs, ROW_DIM)?, view)?;
+            let features = features.reshape((t, rows, features.dim(1)?))?;
+            let predicted = self.net.policy(&features, view)?.deterministic()?;
+            let action = self.upload(&actions, ACTION_DIM)?.reshape((t, rows, ACTION_DIM))?;
+            return Ok(((predicted - action)?.sqr()?.sum_all()? / (rows * ACTION_DIM) as f64)?);
+        }
         let mut total: Option<Tensor> = None;
         for (task, batch) in batches.iter().enumerate() {
-            if batch.is_empty() {
-                return Err(LearnerError::Batch(format!("the batch of task {task} is empty")));
-            }
             let obs = self.upload(&batch.obs, ROW_DIM)?;
             let action = self.upload(&batch.actions, ACTION_DIM)?;
             let features = self.net.features(&obs, view)?;

@@ -6,7 +6,8 @@
 //!
 //! Tensor names: `net/<name>` (e.g. `net/trunk.0.weight`, `net/q1.3.1.bias`), `target/<name>`,
 //! `disc/<name>`, `log_alpha`, `opt/<group>/m/<name>` and `opt/<group>/v/<name>` for the groups
-//! `policy`, `critic`, `alpha`, `disc`.
+//! `policy`, `critic`, `alpha`, `disc`. Stacked heads are stored one tensor per head under these
+//! names (`net/q1.3.1.bias`, `opt/critic/m/q1.3.1.bias`), and stacked again when loaded.
 
 use crate::error::{LearnerError, Result};
 use crate::learner::{Counters, Learner, LearnerConfig, LearnerNetworks, NetworkSizes};
@@ -68,8 +69,14 @@ impl<M: LearnerNetworks> Learner<M> {
         v
     }
 
-    /// Every tensor a checkpoint holds, by checkpoint name.
+    /// Every tensor a checkpoint holds, by checkpoint name (one tensor per head: views of the
+    /// stacked heads, no copies).
     pub fn checkpoint_tensors(&self) -> Vec<(String, Tensor)> {
+        lfgp_policy::split_heads(self.stacked_checkpoint_tensors()).expect("stacked heads have a head dimension")
+    }
+
+    /// [`Learner::checkpoint_tensors`] before the stacked heads are split (names with `*`).
+    fn stacked_checkpoint_tensors(&self) -> Vec<(String, Tensor)> {
         let mut out = Vec::new();
         for (name, var) in self.model.critic_vars().into_iter().chain(self.model.policy_vars()) {
             out.push((format!("net/{name}"), var.as_tensor().clone()));
@@ -155,7 +162,15 @@ impl<M: LearnerNetworks> Learner<M> {
         if !path.exists() {
             return Err(LearnerError::Checkpoint(format!("{} is missing", path.display())));
         }
-        let tensors = candle_core::safetensors::load(&path, &self.device)?;
+        let mut tensors = candle_core::safetensors::load(&path, &self.device)?;
+        // The stacked heads from their per-head tensors, under the stacked names.
+        for (name, t) in self.stacked_checkpoint_tensors() {
+            if name.contains(lfgp_policy::HEAD_INDEX) {
+                let stacked = lfgp_policy::gather_heads(&tensors, &name, t.dim(0)?)
+                    .map_err(|e| LearnerError::Checkpoint(format!("{}: {e}", path.display())))?;
+                tensors.insert(name, stacked);
+            }
+        }
         let get = |name: &str| -> Result<&Tensor> {
             tensors.get(name).ok_or_else(|| LearnerError::Checkpoint(format!("{} has no tensor {name}", path.display())))
         };

@@ -268,25 +268,16 @@ pub fn critic_loss<M: ActorCritic>(
 ) -> Result<CriticLoss> {
     let n = batch_rows;
     let next_features = model.features(&batch.next_obs, Weights::Detached)?;
-    let next_pis = model.policy(&next_features, Weights::Detached)?;
-    let mut next_actions = Vec::with_capacity(next_pis.len());
-    let mut next_log_probs = Vec::with_capacity(next_pis.len());
-    for (i, pi) in next_pis.iter().enumerate() {
-        let s = pi.rsample(&eps_next.get(i)?)?;
-        next_actions.push(s.action);
-        next_log_probs.push(s.log_prob);
-    }
-    let next_log_prob = Tensor::stack(&next_log_probs, 0)?; // (T, n)
+    // Every task at once: (T, n, A) actions, (T, n) log-densities and Q values.
+    let next = model.policy(&next_features, Weights::Detached)?.rsample(eps_next)?;
     let target_features = model.features(&batch.next_obs, Weights::Target)?;
-    let (q1_next, q2_next) = model.q_values(&target_features, &next_actions, Weights::Target)?;
-    let min_q_next_target = Tensor::stack(&q1_next, 0)?.minimum(&Tensor::stack(&q2_next, 0)?)?;
-    let soft_next = (min_q_next_target - next_log_prob.broadcast_mul(alpha)?)?;
+    let (q1_next, q2_next) = model.q_values(&target_features, &next.action, Weights::Target)?;
+    let min_q_next_target = q1_next.minimum(&q2_next)?;
+    let soft_next = (min_q_next_target - next.log_prob.broadcast_mul(alpha)?)?;
     let next_q = (rewards.t()? + (soft_next * gamma)?)?.detach();
 
     let features = model.features(&batch.obs, Weights::Online)?;
-    let (q1, q2) = model.q_values(&features, std::slice::from_ref(&batch.action), Weights::Online)?;
-    let q1 = Tensor::stack(&q1, 0)?;
-    let q2 = Tensor::stack(&q2, 0)?;
+    let (q1, q2) = model.q_values(&features, &batch.action, Weights::Online)?;
     let loss = (((&q1 - &next_q)?.sqr()?.sum_all()? + (&q2 - &next_q)?.sqr()?.sum_all()?)? / n as f64)?;
     Ok(CriticLoss { loss, q1, next_q })
 }
@@ -316,17 +307,10 @@ pub fn actor_losses<M: ActorCritic>(
     let n = batch_rows;
     let t = model.tasks();
     let features = model.features(obs, Weights::Detached)?;
-    let pis = model.policy(&features, Weights::Online)?;
-    let mut actions = Vec::with_capacity(t);
-    let mut log_probs = Vec::with_capacity(t);
-    for (i, pi) in pis.iter().enumerate() {
-        let s = pi.rsample(&eps.get(i)?)?;
-        actions.push(s.action);
-        log_probs.push(s.log_prob);
-    }
-    let log_prob = Tensor::stack(&log_probs, 0)?; // (T, n)
-    let (q1_pi, q2_pi) = model.q_values(&features, &actions, Weights::Detached)?;
-    let min_q_pi = Tensor::stack(&q1_pi, 0)?.minimum(&Tensor::stack(&q2_pi, 0)?)?;
+    let sample = model.policy(&features, Weights::Online)?.rsample(eps)?;
+    let log_prob = sample.log_prob; // (T, n)
+    let (q1_pi, q2_pi) = model.q_values(&features, &sample.action, Weights::Detached)?;
+    let min_q_pi = q1_pi.minimum(&q2_pi)?;
     let alpha = log_alpha.exp()?.reshape((t, 1))?;
     let policy_loss = ((log_prob.broadcast_mul(&alpha.detach())? - min_q_pi)?.sum_all()? / n as f64)?;
     let alpha_loss = ((alpha.broadcast_mul(&(log_prob.detach() + target_entropy)?)?.sum_all()? * -1.0)? / n as f64)?;

@@ -114,8 +114,7 @@ impl PolicyActor {
     pub fn random(tasks: usize, hidden: usize, seed: u64) -> Result<PolicyActor> {
         let config = ActorCriticConfig { hidden, tasks, ..ActorCriticConfig::default() };
         let net = MultitaskActorCritic::new(config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed), DType::F32, &Device::Cpu)?;
-        let tensors: HashMap<String, Tensor> =
-            net.critic_vars().into_iter().chain(net.policy_vars()).map(|(n, v)| (n, v.as_tensor().clone())).collect();
+        let tensors: HashMap<String, Tensor> = net.named_tensors()?.into_iter().collect();
         Self::from_tensors(&tensors, tasks)
     }
 

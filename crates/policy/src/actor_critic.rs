@@ -10,16 +10,16 @@
 //! always reads it through [`Weights::Detached`]. Target copies exist for the trunk and the Q
 //! heads (the only parts Polyak averaging moves); the target policy is never used.
 //!
-//! Heads are separate small MLPs run in a Rust loop (on the CPU this beats one batched matmul
-//! over stacked head weights); callers only see per-task outputs, so the layout can change.
+//! The T heads of each kind are one [`HeadStack`]: a layer of every head is one batched
+//! operation, and the SAC losses see every task at once as `(T, n, …)` tensors.
 
-use crate::layers::{Activation, Mlp, Weights};
+use crate::layers::{HeadStack, Mlp, Weights, split_heads};
 use crate::squashed_gaussian::SquashedGaussian;
 use candle_core::{DType, Device, Result, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 
-/// What the SAC update needs from an actor-critic: per-task policies and twin Q values over a
-/// shared feature map, the two parameter groups and the target pairs.
+/// What the SAC update needs from an actor-critic: the policies and twin Q values of every task
+/// over a shared feature map, the two parameter groups and the target pairs.
 pub trait ActorCritic {
     /// Number of tasks (intentions); 1 for a single-task network.
     fn tasks(&self) -> usize;
@@ -29,14 +29,16 @@ pub trait ActorCritic {
     fn obs_dim(&self) -> usize;
     /// The features the heads read, `(n, F)`. Networks without a shared trunk return `obs`.
     fn features(&self, obs: &Tensor, view: Weights) -> Result<Tensor>;
-    /// Every task's policy distribution over features `(n, F)`.
-    fn policy(&self, features: &Tensor, view: Weights) -> Result<Vec<SquashedGaussian>>;
-    /// Task `task`'s policy distribution alone (one head's work).
+    /// Every task's policy over features `(n, F)`, as one distribution of `(T, n, A)`; features
+    /// `(T, n, F)` give task `i`'s policy on its own rows `i` (multitask BC's batches).
+    fn policy(&self, features: &Tensor, view: Weights) -> Result<SquashedGaussian>;
+    /// Task `task`'s policy distribution alone, `(n, A)` (one head's work).
     fn policy_head(&self, features: &Tensor, task: usize, view: Weights) -> Result<SquashedGaussian>;
-    /// Twin Q values `(q1[i], q2[i])`, each `(n,)`, for every task `i` on `(features, actions[i])`;
-    /// `actions` holds one `(n, A)` tensor per task, or a single one shared by all tasks.
-    fn q_values(&self, features: &Tensor, actions: &[Tensor], view: Weights) -> Result<(Vec<Tensor>, Vec<Tensor>)>;
-    /// The critic's parameter group (Q heads, plus the shared trunk if any), sorted by name.
+    /// Twin Q values `(q1, q2)`, each `(T, n)`, of every task `i` on `(features, actions_i)`;
+    /// `actions` is `(T, n, A)`, one action per task, or `(n, A)` shared by all tasks.
+    fn q_values(&self, features: &Tensor, actions: &Tensor, view: Weights) -> Result<(Tensor, Tensor)>;
+    /// The critic's parameter group (Q heads, plus the shared trunk if any), sorted by name;
+    /// stacked heads are one variable each, named with `*` for the head.
     fn critic_vars(&self) -> Vec<(String, Var)>;
     /// The policy's parameter group (policy heads only), sorted by name.
     fn policy_vars(&self) -> Vec<(String, Var)>;
@@ -44,6 +46,11 @@ pub trait ActorCritic {
     fn target_tensors(&self) -> Vec<(String, Tensor)>;
     /// `(online, target)` pairs in the order of [`ActorCritic::target_tensors`].
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)>;
+    /// Every network tensor (critic and policy groups) with one tensor per head, named as
+    /// checkpoints and actor files name them (`trunk.0.weight`, `policy.3.1.bias`, …).
+    fn named_tensors(&self) -> Result<Vec<(String, Tensor)>> {
+        split_heads(self.critic_vars().into_iter().chain(self.policy_vars()).map(|(n, v)| (n, v.as_tensor().clone())).collect())
+    }
 }
 
 /// Sizes of the multitask actor-critic; `Default` is the paper's.
@@ -70,9 +77,9 @@ impl Default for ActorCriticConfig {
 pub struct MultitaskActorCritic {
     config: ActorCriticConfig,
     trunk: Mlp,
-    policy_heads: Vec<Mlp>,
-    q1_heads: Vec<Mlp>,
-    q2_heads: Vec<Mlp>,
+    policy_heads: HeadStack,
+    q1_heads: HeadStack,
+    q2_heads: HeadStack,
 }
 
 impl MultitaskActorCritic {
@@ -83,18 +90,15 @@ impl MultitaskActorCritic {
         if obs_dim == 0 || action_dim == 0 || hidden == 0 || tasks == 0 {
             candle_core::bail!("actor-critic sizes must be positive, got {config:?}");
         }
-        let relu = Activation::Relu;
         // The trunk's ReLU after its last layer is part of the trunk: build it as
         // obs → H → H and apply the final ReLU in `features`.
-        let mut trunk = Mlp::new(rng, &[obs_dim, hidden, hidden], relu, dtype, device)?;
-        let policy_heads =
-            (0..tasks).map(|_| Mlp::new(rng, &[hidden, hidden, 2 * action_dim], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
-        let mut q1_heads =
-            (0..tasks).map(|_| Mlp::new(rng, &[hidden + action_dim, hidden, 1], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
-        let mut q2_heads =
-            (0..tasks).map(|_| Mlp::new(rng, &[hidden + action_dim, hidden, 1], relu, dtype, device)).collect::<Result<Vec<_>>>()?;
+        let mut trunk = Mlp::new(rng, &[obs_dim, hidden, hidden], crate::layers::Activation::Relu, dtype, device)?;
+        let policy_heads = HeadStack::new(rng, tasks, &[hidden, hidden, 2 * action_dim], dtype, device)?;
+        let mut q1_heads = HeadStack::new(rng, tasks, &[hidden + action_dim, hidden, 1], dtype, device)?;
+        let mut q2_heads = HeadStack::new(rng, tasks, &[hidden + action_dim, hidden, 1], dtype, device)?;
         trunk.add_target()?;
-        q1_heads.iter_mut().chain(q2_heads.iter_mut()).try_for_each(Mlp::add_target)?;
+        q1_heads.add_target()?;
+        q2_heads.add_target()?;
         Ok(Self { config, trunk, policy_heads, q1_heads, q2_heads })
     }
 
@@ -114,56 +118,13 @@ impl MultitaskActorCritic {
     }
 
     fn head_distribution(&self, obs: &Tensor, task: usize) -> Result<SquashedGaussian> {
-        let head = self
-            .policy_heads
-            .get(task)
-            .ok_or_else(|| candle_core::Error::Msg(format!("task {task} out of range: the network has {} tasks", self.config.tasks)))?;
-        let f = self.features(obs, Weights::Detached)?;
-        SquashedGaussian::from_head_output(&head.forward(&f, Weights::Detached)?)
-    }
-
-    fn named_mlps(&self) -> Vec<(String, &Mlp)> {
-        let mut out = vec![("trunk".to_string(), &self.trunk)];
-        out.extend(self.policy_heads.iter().enumerate().map(|(i, m)| (format!("policy.{i}"), m)));
-        out.extend(self.q1_heads.iter().enumerate().map(|(i, m)| (format!("q1.{i}"), m)));
-        out.extend(self.q2_heads.iter().enumerate().map(|(i, m)| (format!("q2.{i}"), m)));
-        out
+        self.policy_head(&self.features(obs, Weights::Detached)?, task, Weights::Detached)
     }
 }
 
 fn sorted<T>(mut v: Vec<(String, T)>) -> Vec<(String, T)> {
     v.sort_by(|a, b| a.0.cmp(&b.0));
     v
-}
-
-/// Q values of twin head lists on `(features, actions[i])`; shared by both network kinds.
-pub(crate) fn twin_q(q1: &[Mlp], q2: &[Mlp], features: &Tensor, actions: &[Tensor], view: Weights) -> Result<(Vec<Tensor>, Vec<Tensor>)> {
-    let tasks = q1.len();
-    if actions.len() != tasks && actions.len() != 1 {
-        candle_core::bail!("q_values needs one action tensor per task ({tasks}) or one shared, got {}", actions.len());
-    }
-    let mut out1 = Vec::with_capacity(tasks);
-    let mut out2 = Vec::with_capacity(tasks);
-    // Untracked features into a critic read without weight gradients (the policy loss, the
-    // targets): no concatenation, and only the actions' gradient is formed.
-    if !features.track_op() && view != Weights::Online {
-        for i in 0..tasks {
-            let a = if actions.len() == 1 { &actions[0] } else { &actions[i] };
-            out1.push(q1[i].forward_concat(features, a, view)?.squeeze(1)?);
-            out2.push(q2[i].forward_concat(features, a, view)?.squeeze(1)?);
-        }
-        return Ok((out1, out2));
-    }
-    let shared = if actions.len() == 1 { Some(Tensor::cat(&[features, &actions[0]], 1)?) } else { None };
-    for i in 0..tasks {
-        let x = match &shared {
-            Some(x) => x.clone(),
-            None => Tensor::cat(&[features, &actions[i]], 1)?,
-        };
-        out1.push(q1[i].forward(&x, view)?.squeeze(1)?);
-        out2.push(q2[i].forward(&x, view)?.squeeze(1)?);
-    }
-    Ok((out1, out2))
 }
 
 impl ActorCritic for MultitaskActorCritic {
@@ -183,32 +144,42 @@ impl ActorCritic for MultitaskActorCritic {
         self.trunk.forward_activated(obs, view)
     }
 
-    fn policy(&self, features: &Tensor, view: Weights) -> Result<Vec<SquashedGaussian>> {
-        self.policy_heads.iter().map(|h| SquashedGaussian::from_head_output(&h.forward(features, view)?)).collect()
+    fn policy(&self, features: &Tensor, view: Weights) -> Result<SquashedGaussian> {
+        SquashedGaussian::from_head_output(&self.policy_heads.forward(features, view)?)
     }
 
     fn policy_head(&self, features: &Tensor, task: usize, view: Weights) -> Result<SquashedGaussian> {
-        let head = self
-            .policy_heads
-            .get(task)
-            .ok_or_else(|| candle_core::Error::Msg(format!("task {task} out of range: the network has {} tasks", self.config.tasks)))?;
-        SquashedGaussian::from_head_output(&head.forward(features, view)?)
+        if task >= self.config.tasks {
+            candle_core::bail!("task {task} out of range: the network has {} tasks", self.config.tasks);
+        }
+        SquashedGaussian::from_head_output(&self.policy_heads.forward_head(task, features, view)?)
     }
 
-    fn q_values(&self, features: &Tensor, actions: &[Tensor], view: Weights) -> Result<(Vec<Tensor>, Vec<Tensor>)> {
-        twin_q(&self.q1_heads, &self.q2_heads, features, actions, view)
+    fn q_values(&self, features: &Tensor, actions: &Tensor, view: Weights) -> Result<(Tensor, Tensor)> {
+        let tasks = self.config.tasks;
+        if actions.rank() == 3 && actions.dim(0)? != tasks {
+            candle_core::bail!("q_values needs one action per task ({tasks}) or one shared, got {:?}", actions.dims());
+        }
+        let q = |heads: &HeadStack| heads.forward_concat(features, actions, view)?.squeeze(2);
+        Ok((q(&self.q1_heads)?, q(&self.q2_heads)?))
     }
 
     fn critic_vars(&self) -> Vec<(String, Var)> {
-        sorted(self.named_mlps().into_iter().filter(|(n, _)| !n.starts_with("policy")).flat_map(|(n, m)| m.vars(&n)).collect())
+        let mut v = self.trunk.vars("trunk");
+        v.extend(self.q1_heads.vars("q1"));
+        v.extend(self.q2_heads.vars("q2"));
+        sorted(v)
     }
 
     fn policy_vars(&self) -> Vec<(String, Var)> {
-        sorted(self.named_mlps().into_iter().filter(|(n, _)| n.starts_with("policy")).flat_map(|(n, m)| m.vars(&n)).collect())
+        sorted(self.policy_heads.vars("policy"))
     }
 
     fn target_tensors(&self) -> Vec<(String, Tensor)> {
-        sorted(self.named_mlps().into_iter().flat_map(|(n, m)| m.target_tensors(&n)).collect())
+        let mut v = self.trunk.target_tensors("trunk");
+        v.extend(self.q1_heads.target_tensors("q1"));
+        v.extend(self.q2_heads.target_tensors("q2"));
+        sorted(v)
     }
 
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
@@ -229,23 +200,30 @@ mod tests {
     }
 
     #[test]
-    fn groups_split_trunk_into_critic() {
+    fn groups_split_trunk_into_critic() -> Result<()> {
         let net = tiny();
         let critic: Vec<String> = net.critic_vars().into_iter().map(|(n, _)| n).collect();
         let policy: Vec<String> = net.policy_vars().into_iter().map(|(n, _)| n).collect();
-        assert!(critic.contains(&"trunk.0.weight".to_string()) && critic.contains(&"q2.1.1.bias".to_string()));
-        assert_eq!(critic.len(), 4 + 2 * 2 * 4);
-        assert_eq!(policy.len(), 2 * 4);
-        assert!(policy.iter().all(|n| n.starts_with("policy.")));
+        assert!(critic.contains(&"trunk.0.weight".to_string()) && critic.contains(&"q2.*.1.bias".to_string()), "{critic:?}");
+        assert_eq!(critic.len(), 4 + 2 * 4);
+        assert_eq!(policy.len(), 4);
+        assert!(policy.iter().all(|n| n.starts_with("policy.*.")));
         assert_eq!(net.target_tensors().len(), critic.len());
+        // One tensor per head under the names checkpoints and actor files use.
+        let named: Vec<String> = net.named_tensors()?.into_iter().map(|(n, _)| n).collect();
+        assert_eq!(named.len(), 4 + 2 * 2 * 4 + 2 * 4);
+        for name in ["trunk.1.bias", "q1.0.0.weight", "q2.1.1.bias", "policy.1.1.weight"] {
+            assert!(named.contains(&name.to_string()), "{name} in {named:?}");
+        }
+        Ok(())
     }
 
     #[test]
     fn init_bounds_follow_fan_in() -> Result<()> {
         let net = MultitaskActorCritic::new(ActorCriticConfig::default(), &mut ChaCha8Rng::seed_from_u64(3), DType::F32, &Device::Cpu)?;
-        for (name, v) in net.critic_vars().iter().chain(net.policy_vars().iter()) {
+        for (name, v) in net.named_tensors()? {
             let fan_in = if name.ends_with("weight") { v.dims()[1] } else { 0 };
-            let max = v.as_tensor().abs()?.max_all()?.to_scalar::<f32>()? as f64;
+            let max = v.abs()?.max_all()?.to_scalar::<f32>()? as f64;
             if fan_in > 0 {
                 assert!(max <= 1.0 / (fan_in as f64).sqrt() + 1e-7, "{name}: {max}");
                 assert!(max > 0.9 / (fan_in as f64).sqrt(), "{name}: {max} too small for uniform init");
@@ -260,17 +238,23 @@ mod tests {
         let obs = Tensor::ones((4, 5), DType::F64, &Device::Cpu)?;
         let f = net.features(&obs, Weights::Online)?;
         assert_eq!(f.dims(), &[4, 3]);
-        let pis = net.policy(&f, Weights::Detached)?;
-        assert_eq!(pis.len(), 2);
-        assert_eq!(pis[0].mean.dims(), &[4, 2]);
+        let pi = net.policy(&f, Weights::Detached)?;
+        assert_eq!(pi.mean.dims(), &[2, 4, 2]);
         let a = Tensor::zeros((4, 2), DType::F64, &Device::Cpu)?;
-        let (q1, q2) = net.q_values(&f, std::slice::from_ref(&a), Weights::Online)?;
-        let (t1, _) = net.q_values(&net.features(&obs, Weights::Target)?, &[a.clone(), a], Weights::Target)?;
-        assert_eq!(q1.len(), 2);
-        assert_eq!(q2[1].dims(), &[4]);
+        let (q1, q2) = net.q_values(&f, &a, Weights::Online)?;
+        let per_task = Tensor::stack(&[&a, &a], 0)?;
+        let (t1, _) = net.q_values(&net.features(&obs, Weights::Target)?, &per_task, Weights::Target)?;
+        assert_eq!(q1.dims(), &[2, 4]);
+        assert_eq!(q2.dims(), &[2, 4]);
         // Targets start equal to the online critic.
-        assert_eq!(q1[0].to_vec1::<f64>()?, t1[0].to_vec1::<f64>()?);
+        assert_eq!(q1.to_vec2::<f64>()?, t1.to_vec2::<f64>()?);
+        // Each head alone gives its slice of all heads.
+        for task in 0..2 {
+            let head = net.policy_head(&f, task, Weights::Detached)?;
+            assert_eq!(head.mean.to_vec2::<f64>()?, pi.mean.get(task)?.to_vec2::<f64>()?);
+        }
         assert!(net.mean_action(&obs, 2).is_err());
+        assert!(net.q_values(&f, &Tensor::zeros((3, 4, 2), DType::F64, &Device::Cpu)?, Weights::Online).is_err());
         Ok(())
     }
 }

@@ -1,7 +1,7 @@
 //! The DAC baseline's separate networks (the reference's `FullyConnectedSeparate`): a policy MLP
 //! `obs → H → H → 2A` and twin Q MLPs `(obs, a) → H → H → 1`, no shared trunk, one task.
 
-use crate::actor_critic::{ActorCritic, twin_q};
+use crate::actor_critic::ActorCritic;
 use crate::layers::{Activation, Mlp, Weights};
 use crate::squashed_gaussian::SquashedGaussian;
 use candle_core::{DType, Device, Result, Tensor, Var};
@@ -82,8 +82,8 @@ impl ActorCritic for DacNets {
         Ok(obs.clone())
     }
 
-    fn policy(&self, features: &Tensor, view: Weights) -> Result<Vec<SquashedGaussian>> {
-        Ok(vec![SquashedGaussian::from_head_output(&self.policy.forward(features, view)?)?])
+    fn policy(&self, features: &Tensor, view: Weights) -> Result<SquashedGaussian> {
+        SquashedGaussian::from_head_output(&self.policy.forward(features, view)?.unsqueeze(0)?)
     }
 
     fn policy_head(&self, features: &Tensor, task: usize, view: Weights) -> Result<SquashedGaussian> {
@@ -93,8 +93,15 @@ impl ActorCritic for DacNets {
         SquashedGaussian::from_head_output(&self.policy.forward(features, view)?)
     }
 
-    fn q_values(&self, features: &Tensor, actions: &[Tensor], view: Weights) -> Result<(Vec<Tensor>, Vec<Tensor>)> {
-        twin_q(std::slice::from_ref(&self.q1), std::slice::from_ref(&self.q2), features, actions, view)
+    fn q_values(&self, features: &Tensor, actions: &Tensor, view: Weights) -> Result<(Tensor, Tensor)> {
+        let a = match actions.rank() {
+            3 if actions.dim(0)? == 1 => actions.squeeze(0)?,
+            2 => actions.clone(),
+            _ => candle_core::bail!("the DAC networks have one task: actions must be (n, A) or (1, n, A), got {:?}", actions.dims()),
+        };
+        // (n, 1) → (1, n): the task dimension of one task.
+        let q = |m: &Mlp| m.forward_concat(features, &a, view)?.t();
+        Ok((q(&self.q1)?, q(&self.q2)?))
     }
 
     fn critic_vars(&self) -> Vec<(String, Var)> {

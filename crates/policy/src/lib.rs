@@ -28,8 +28,8 @@ pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
 pub use dac_nets::{DacNets, DacNetsConfig};
 pub use device::select_device;
 pub use layers::{
-    Activation, HostFloat, HostMat, Linear, Mlp, Weights, add_row, host_matmul, mul_row, multiply_adds_on_this_thread, tanh,
-    tanh_f32_in_place, with_matmul_threads,
+    Activation, HEAD_INDEX, HeadStack, HostFloat, HostMat, Linear, Mlp, StackedLinear, Weights, add_row, gather_heads, host_matmul,
+    mul_row, multiply_adds_on_this_thread, split_heads, tanh, tanh_f32_in_place, with_matmul_threads,
 };
 pub use main_task_reward::MainTaskReward;
 pub use noise::{Noise, NoiseState};

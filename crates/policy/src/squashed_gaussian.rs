@@ -5,7 +5,7 @@
 //! log-density of the action uses PyTorch's `TanhTransform` correction
 //! `log|d tanh u / du| = 2 (log 2 − u − softplus(−2u))`, summed over action dimensions.
 
-use candle_core::{Result, Tensor};
+use candle_core::{D, Result, Tensor};
 
 /// Added to `softplus(raw)` so the standard deviation never reaches zero (reference value).
 pub const MIN_STD: f64 = 1e-7;
@@ -17,35 +17,41 @@ pub fn softplus(x: &Tensor) -> Result<Tensor> {
     x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?
 }
 
-/// One batch of squashed Gaussians: `mean` and `std` are `(n, A)`.
+/// One batch of squashed Gaussians: `mean` and `std` are `(n, A)`, or `(T, n, A)` for the
+/// policies of all T tasks at once (every operation is elementwise over the leading
+/// dimensions and reduces over the last).
 #[derive(Debug, Clone)]
 pub struct SquashedGaussian {
-    /// Mean of the pre-squash Gaussian, `(n, A)`.
+    /// Mean of the pre-squash Gaussian, `(…, A)`.
     pub mean: Tensor,
-    /// Standard deviation of the pre-squash Gaussian, `(n, A)`, always > 0.
+    /// Standard deviation of the pre-squash Gaussian, `(…, A)`, always > 0.
     pub std: Tensor,
 }
 
 /// An action sampled with the reparameterisation trick and its log-density.
 #[derive(Debug, Clone)]
 pub struct SquashedSample {
-    /// `tanh(mean + std·ε)`, `(n, A)`, inside (−1, 1).
+    /// `tanh(mean + std·ε)`, `(…, A)`, inside (−1, 1).
     pub action: Tensor,
-    /// `log π(action)`, `(n,)`, summed over action dimensions.
+    /// `log π(action)`, `(…)`, summed over action dimensions.
     pub log_prob: Tensor,
 }
 
 impl SquashedGaussian {
-    /// Splits a head's `(n, 2A)` output into mean (first `A` columns) and std (softplus of the
+    /// Splits a head's `(…, 2A)` output into mean (first `A` columns) and std (softplus of the
     /// last `A`, plus [`MIN_STD`]).
     pub fn from_head_output(out: &Tensor) -> Result<Self> {
-        let (_, width) = out.dims2()?;
+        let last = out
+            .rank()
+            .checked_sub(1)
+            .ok_or_else(|| candle_core::Error::Msg("a squashed-Gaussian head output needs a column dimension".into()))?;
+        let width = out.dim(last)?;
         if width % 2 != 0 {
             candle_core::bail!("a squashed-Gaussian head needs an even output width, got {width}");
         }
         let a = width / 2;
-        let mean = out.narrow(1, 0, a)?;
-        let std = (softplus(&out.narrow(1, a, a)?)? + MIN_STD)?;
+        let mean = out.narrow(last, 0, a)?;
+        let std = (softplus(&out.narrow(last, a, a)?)? + MIN_STD)?;
         Ok(Self { mean, std })
     }
 
@@ -54,7 +60,7 @@ impl SquashedGaussian {
         self.mean.tanh()
     }
 
-    /// A reparameterised sample from standard-normal noise `eps` `(n, A)`: gradients flow to
+    /// A reparameterised sample from standard-normal noise `eps` (the shape of `mean`): gradients flow to
     /// `mean` and `std` through the action and the log-density.
     pub fn rsample(&self, eps: &Tensor) -> Result<SquashedSample> {
         let u = (&self.mean + (&self.std * eps)?)?;
@@ -62,7 +68,7 @@ impl SquashedGaussian {
         let gaussian = ((eps.sqr()? * -0.5)? - self.std.log()?)?;
         let log_det = ((u.neg()? - softplus(&(&u * -2.0)?)?)? + std::f64::consts::LN_2)?;
         let per_dim = ((gaussian - (log_det * 2.0)?)? - HALF_LOG_TWO_PI)?;
-        Ok(SquashedSample { action: u.tanh()?, log_prob: per_dim.sum(1)? })
+        Ok(SquashedSample { action: u.tanh()?, log_prob: per_dim.sum(D::Minus1)? })
     }
 }
 

@@ -312,8 +312,7 @@ fn save(trainer: &mut OnlineTrainer, s: &RunSettings, scheduler: &AnyScheduler, 
 
 /// The acting tensors of a BC network as actor safetensors.
 fn bc_actor<N: ActorCritic>(net: &N) -> Result<Vec<u8>> {
-    let tensors =
-        net.critic_vars().into_iter().chain(net.policy_vars()).map(|(n, v)| (format!("net/{n}"), v.as_tensor().clone())).collect();
+    let tensors = net.named_tensors()?.into_iter().map(|(n, t)| (format!("net/{n}"), t)).collect();
     Ok(actor_safetensors_from(tensors)?)
 }
 

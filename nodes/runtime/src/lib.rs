@@ -15,6 +15,7 @@
 //! - [`NodeClock`]: system time, or `/clock` (`rosgraph_msgs/Clock`) under `use_sim_time`;
 //! - [`shutdown_signal`]: SIGINT / SIGTERM for a clean stop;
 //! - [`affinity`]: pinning an actor's threads and processes to one CPU;
+//! - [`allocator`]: malloc thresholds that keep freed blocks for reuse;
 //! - [`node_main`]: the `main` of every node executable (help, version, exit codes).
 //!
 //! ```no_run
@@ -31,6 +32,7 @@
 #![warn(missing_docs)]
 
 pub mod affinity;
+pub mod allocator;
 pub mod args;
 pub mod clock;
 mod entry;

@@ -270,9 +270,11 @@ impl RosNode {
     }
 }
 
-/// Parses the process's command line into application and ROS arguments and installs the
-/// logger at `--log-level`. Returns the application arguments, program name first.
+/// Parses the process's command line into application and ROS arguments, installs the logger at
+/// `--log-level` and sets the allocator's thresholds ([`crate::allocator`]). Returns the
+/// application arguments, program name first.
 pub fn init_from_env_args() -> Result<(Vec<String>, RosArgs)> {
+    crate::allocator::keep_freed_blocks();
     let mut all = std::env::args();
     let program = all.next().unwrap_or_default();
     let (mut app, ros) = RosArgs::split(all)?;

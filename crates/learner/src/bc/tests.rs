@@ -93,6 +93,34 @@ fn loss_is_the_sum_of_per_task_mean_squared_errors() {
     }
     assert!((loss - expected).abs() < 1e-5, "{loss} vs {expected}");
     assert!(learner.loss(&batches[..1], Weights::Online).is_err(), "one batch per task");
+    // The batched pass (equal batches: one trunk pass, the stacked heads on each task's rows)
+    // has the gradients of the task-by-task sum, each batch through its own head.
+    let grads = learner.loss(&batches, Weights::Online).unwrap().backward().unwrap();
+    let mut by_task: Option<Tensor> = None;
+    for (task, batch) in batches.iter().enumerate() {
+        let obs = Tensor::from_slice(&batch.obs, (16, ROW_DIM), &Device::Cpu).unwrap();
+        let action = Tensor::from_slice(&batch.actions, (16, ACTION_DIM), &Device::Cpu).unwrap();
+        let features = learner.net().features(&obs, Weights::Online).unwrap();
+        let predicted = learner.net().policy_head(&features, task, Weights::Online).unwrap().deterministic().unwrap();
+        let term = (predicted - action).unwrap().sqr().unwrap().mean_all().unwrap();
+        by_task = Some(match by_task {
+            None => term,
+            Some(t) => (t + term).unwrap(),
+        });
+    }
+    let grads_by_task = by_task.unwrap().backward().unwrap();
+    for (name, var) in BcLearner::<MultitaskActorCritic>::trained_vars(learner.net()) {
+        let flat = |g: &candle_core::backprop::GradStore| g.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let (a, b) = (flat(&grads), flat(&grads_by_task));
+        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 0.0 && a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-5 * scale), "{name}: {a:?} vs {b:?}");
+    }
+    // Batches of different lengths run task by task.
+    batches[1].obs.truncate(15 * ROW_DIM);
+    batches[1].actions.truncate(15 * ACTION_DIM);
+    batches[1].next_obs.truncate(15 * ROW_DIM);
+    let uneven = learner.loss(&batches, Weights::Detached).unwrap().to_scalar::<f32>().unwrap();
+    assert!(uneven.is_finite() && (uneven as f64 - loss).abs() > 0.0);
 }
 
 #[test]

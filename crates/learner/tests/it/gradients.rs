@@ -131,9 +131,7 @@ fn critic_loss_matches_finite_differences() {
     let y = critic.next_q.clone();
     let loss_with_fixed_targets = || {
         let f = net.features(&batch.obs, Weights::Online).unwrap();
-        let (q1, q2) = net.q_values(&f, std::slice::from_ref(&batch.action), Weights::Online).unwrap();
-        let q1 = Tensor::stack(&q1, 0).unwrap();
-        let q2 = Tensor::stack(&q2, 0).unwrap();
+        let (q1, q2) = net.q_values(&f, &batch.action, Weights::Online).unwrap();
         let l = ((&q1 - &y).unwrap().sqr().unwrap().sum_all().unwrap() + (&q2 - &y).unwrap().sqr().unwrap().sum_all().unwrap()).unwrap();
         scalar(&l) / 3.0
     };

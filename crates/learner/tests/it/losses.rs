@@ -137,29 +137,26 @@ fn hand_net() -> MultitaskActorCritic {
     let cfg = ActorCriticConfig { obs_dim: 3, action_dim: 2, hidden: 2, tasks: 2 };
     let net = MultitaskActorCritic::new(cfg, &mut ChaCha8Rng::seed_from_u64(0), DType::F64, &dev()).unwrap();
     let set = |v: &Var, values: Vec<f64>| v.set(&Tensor::from_vec(values, v.shape().clone(), &dev()).unwrap()).unwrap();
-    for (name, v) in net.critic_vars().iter().chain(net.policy_vars().iter()) {
-        let n = v.elem_count();
-        let value = |task: usize| match name.split('.').next().unwrap() {
-            "policy" => vec![MEAN[task][0], MEAN[task][1], RAW_STD[task][0], RAW_STD[task][1]],
-            "q1" => vec![Q1[task]],
-            "q2" => vec![Q2[task]],
-            _ => vec![0.0; n],
-        };
+    // <group>.*.<layer>.<weight|bias>, heads stacked: only the output layer's biases `(T, out)`
+    // are non-zero, row `task` for the head of that task.
+    let output_bias = |name: &str| -> Option<String> {
         let parts: Vec<&str> = name.split('.').collect();
-        // <group>.<task>.<layer>.<weight|bias>: only the output layer's bias is non-zero.
-        if parts.len() == 4 && parts[2] == "1" && parts[3] == "bias" {
-            set(v, value(parts[1].parse().unwrap()));
-        } else {
-            set(v, vec![0.0; n]);
-        }
+        (parts.len() == 4 && parts[1] == "*" && parts[2] == "1" && parts[3] == "bias").then(|| parts[0].to_string())
+    };
+    for (name, v) in net.critic_vars().iter().chain(net.policy_vars().iter()) {
+        let values: Vec<f64> = match output_bias(name).as_deref() {
+            Some("policy") => (0..2).flat_map(|task| [MEAN[task][0], MEAN[task][1], RAW_STD[task][0], RAW_STD[task][1]]).collect(),
+            Some("q1") => Q1.to_vec(),
+            Some("q2") => Q2.to_vec(),
+            _ => vec![0.0; v.elem_count()],
+        };
+        set(v, values);
     }
     hard_update(&net.target_pairs()).unwrap();
     for (name, t) in net.target_tensors() {
-        let parts: Vec<&str> = name.split('.').collect();
-        if parts.len() == 4 && parts[2] == "1" && parts[3] == "bias" {
-            let task: usize = parts[1].parse().unwrap();
-            let v = if parts[0] == "q1" { Q1_TARGET[task] } else { Q2_TARGET[task] };
-            hard_update(&[(Tensor::new(&[v], &dev()).unwrap(), t)]).unwrap();
+        if let Some(group) = output_bias(&name) {
+            let v = if group == "q1" { Q1_TARGET } else { Q2_TARGET };
+            hard_update(&[(Tensor::from_vec(v.to_vec(), (2, 1), &dev()).unwrap(), t)]).unwrap();
         }
     }
     net

@@ -5,6 +5,7 @@
 
 mod batches;
 mod gradients;
+mod heads_reference;
 mod losses;
 mod optimizer;
 mod parallel;

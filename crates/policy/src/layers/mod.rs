@@ -2,10 +2,13 @@
 //! host RNG, and the three weight views every network offers: the trainable variables, detached
 //! views of them (same storage, no gradient), and separate target copies.
 
+mod heads;
 mod matmul;
 mod ops;
+mod stacked_ops;
 mod tanh;
 
+pub use heads::{HEAD_INDEX, HeadStack, StackedLinear, gather_heads, split_heads};
 pub use matmul::{HostFloat, HostMat, host_matmul, multiply_adds_on_this_thread, with_matmul_threads};
 pub use ops::{add_row, mul_row, tanh};
 pub use tanh::tanh_f32_in_place;
@@ -136,18 +139,7 @@ impl Linear {
     /// matmul backward also forms the weight gradient of detached weights and the input
     /// gradient of untracked inputs) with the ReLU mask fused in. Elsewhere candle's ops.
     fn forward_then(&self, x: &Tensor, view: Weights, relu: bool) -> Result<Tensor> {
-        let (w, b) = (self.weight(view), self.bias(view));
-        let fused = x.device().is_cpu()
-            && matches!(x.dtype(), DType::F32 | DType::F64)
-            && x.dtype() == w.dtype()
-            && x.rank() == 2
-            && w.is_contiguous()
-            && b.is_contiguous();
-        if fused {
-            return x.contiguous()?.apply_op3(w, b, LinearOp { relu });
-        }
-        let y = add_row(&x.matmul(&w.t()?)?, b)?;
-        if relu { y.relu() } else { Ok(y) }
+        linear(x, self.weight(view), self.bias(view), relu)
     }
 
     /// The trainable variables, named `<prefix>.weight` and `<prefix>.bias`.
@@ -170,6 +162,22 @@ impl Linear {
             None => Vec::new(),
         }
     }
+}
+
+/// `x wᵀ + b` (then a ReLU if `relu`) for `x` `(n, in)`, `w` `(out, in)`, `b` `(out,)`: the
+/// fused CPU op of [`Linear`] where it applies, candle's ops elsewhere.
+fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
+    let fused = x.device().is_cpu()
+        && matches!(x.dtype(), DType::F32 | DType::F64)
+        && x.dtype() == w.dtype()
+        && x.rank() == 2
+        && w.is_contiguous()
+        && b.is_contiguous();
+    if fused {
+        return x.contiguous()?.apply_op3(w, b, LinearOp { relu });
+    }
+    let y = add_row(&x.matmul(&w.t()?)?, b)?;
+    if relu { y.relu() } else { Ok(y) }
 }
 
 /// Hidden-layer activation of an [`Mlp`].

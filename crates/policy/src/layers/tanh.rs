@@ -17,8 +17,10 @@ pub(super) const TANH_TAYLOR_BELOW: f64 = 0.004;
 pub(super) const TANH_ARG_CLAMP: f64 = 40.0;
 
 /// tanh of one f32, computed in f64: `(e^{2|x|} − 1) / (e^{2|x|} + 1)` with `e^y = 2^k e^r`,
-/// `|r| ≤ ln2/2` and a degree-11 Taylor polynomial for `e^r` (relative error below 1e-14),
-/// or the Taylor series of tanh for tiny |x|; the sign is copied back. NaN stays NaN, ±∞ gives ±1.
+/// `|r| ≤ ln2/2` and a degree-9 Taylor polynomial for `e^r` (relative error below 1e-11, a
+/// hundredth of an f32 ulp), evaluated by Estrin's scheme (four levels of independent products
+/// instead of a nine-step chain: the loop over a slice is bound by that chain's latency), or the
+/// Taylor series of tanh for tiny |x|; the sign is copied back. NaN stays NaN, ±∞ gives ±1.
 /// Straight-line code, so the loops below vectorise.
 #[inline(always)]
 pub(super) fn tanh_f32_via_f64(x: f32) -> f32 {
@@ -29,12 +31,11 @@ pub(super) fn tanh_f32_via_f64(x: f32) -> f32 {
     let z = y * std::f64::consts::LOG2_E + ROUND_MAGIC;
     let k = z - ROUND_MAGIC;
     let r = (y - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 39_916_800.0;
-    for c in
-        [1.0 / 3_628_800.0, 1.0 / 362_880.0, 1.0 / 40_320.0, 1.0 / 5_040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0]
-    {
-        p = p * r + c;
-    }
+    // e^r = Σ_{i ≤ 9} r^i / i!, as ((p01 + p23 r²) + (p45 + p67 r²) r⁴) + p89 r⁸.
+    let (r2, c) = (r * r, [1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0, 1.0 / 720.0, 1.0 / 5_040.0, 1.0 / 40_320.0, 1.0 / 362_880.0]);
+    let r4 = r2 * r2;
+    let pair = |i: usize| c[i] + c[i + 1] * r;
+    let p = ((pair(0) + pair(2) * r2) + (pair(4) + pair(6) * r2) * r4) + pair(8) * (r4 * r4);
     // 2^k from the integer in z's low bits (0 ≤ k ≤ 58 here).
     let scale = f64::from_bits(z.to_bits().wrapping_sub(ROUND_MAGIC.to_bits()).wrapping_add(1023) << 52);
     let e = p * scale;
