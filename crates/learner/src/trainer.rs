@@ -18,7 +18,7 @@ use crate::replay::{Batch, ExpertBuffers, ExpertMix, ROW_DIM, ReplayBuffer, samp
 use crate::sac::SacBatch;
 use crate::transitions::Transition;
 use candle_core::{DType, Device, Tensor};
-use lfgp_policy::ObsNormalizer;
+use lfgp_policy::{ActorCritic as _, ObsNormalizer};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -461,12 +461,16 @@ impl OnlineTrainer {
         lfgp_policy::PolicyActor::from_tensors(&tensors, tasks).map_err(|e| LearnerError::Checkpoint(format!("the actor: {e:#}")))
     }
 
-    /// The learner's checkpoint tensors plus the observation normaliser (as `net/obs_norm.*`).
+    /// The networks (`net/…`, one tensor per head) and the discriminator (`disc/…`) plus the
+    /// observation normaliser (as `net/obs_norm.*`): no targets or optimizer moments, which the
+    /// in-process actor, rebuilt after every update, would only filter out again.
     fn tensors_with_normalizer(&self) -> Result<Vec<(String, Tensor)>> {
-        let mut tensors = match &self.learner {
-            AnyLearner::Lfgp(l) => l.checkpoint_tensors(),
-            AnyLearner::Dac(l) => l.checkpoint_tensors(),
+        let (networks, disc) = match &self.learner {
+            AnyLearner::Lfgp(l) => (l.model().named_tensors()?, l.disc.vars()),
+            AnyLearner::Dac(l) => (l.model().named_tensors()?, l.disc.vars()),
         };
+        let mut tensors: Vec<(String, Tensor)> = networks.into_iter().map(|(n, t)| (format!("net/{n}"), t)).collect();
+        tensors.extend(disc.into_iter().map(|(n, v)| (format!("disc/{n}"), v.as_tensor().clone())));
         if let Some(norm) = &self.normalizer {
             let norm = norm.tensors().map_err(|e| LearnerError::Checkpoint(format!("{e:#}")))?;
             tensors.extend(norm.into_iter().map(|(n, t)| (format!("net/{n}"), t)));

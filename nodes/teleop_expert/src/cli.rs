@@ -65,9 +65,14 @@ pub struct ExpertArgs {
     #[command(flatten)]
     pub bag: BagWriteArgs,
     /// Keyboard teleop: you are the expert, at this terminal (keys: a/d x, w/s y, r/f z, space
-    /// gripper, q quit; see the README). Needs an interactive terminal; steps run at 20 Hz.
+    /// gripper, q quit; see the README). Needs an interactive terminal.
     #[arg(long)]
     pub teleop: bool,
+    /// With --teleop: steps per wall-clock second (default 5; at most the control rate, 20).
+    /// Only the pace changes: every step is one 20 Hz control step, the episode limits hold and
+    /// the bag's simulation times are 20 Hz ones.
+    #[arg(long)]
+    pub teleop_hz: Option<f64>,
     /// With --teleop: prompt only these tasks of the main task's list, comma-separated (e.g.
     /// `--tasks reach,close_gripper`); all of them by default.
     #[arg(long, value_delimiter = ',')]
@@ -160,6 +165,14 @@ impl ExpertArgs {
         self.tasks.iter().map(|name| Task::from_name(name).ok_or_else(|| anyhow::anyhow!("unknown task '{name}' in --tasks"))).collect()
     }
 
+    /// The wall-clock time between teleop steps (`--teleop-hz`, only with `--teleop`).
+    pub fn teleop_period(&self) -> Result<Duration> {
+        if self.teleop_hz.is_some() && !self.teleop {
+            bail!("--teleop-hz applies to keyboard teleop (--teleop) only");
+        }
+        crate::teleop::teleop_period(self.teleop_hz.unwrap_or(crate::teleop::DEFAULT_TELEOP_HZ))
+    }
+
     /// The live environment's patience.
     pub fn live_options(&self) -> Result<LiveOptions> {
         if !(self.live_timeout_s.is_finite() && self.live_timeout_s > 0.0) {
@@ -198,14 +211,15 @@ pub fn run(args: &ExpertArgs, ros_args: RosArgs) -> Result<CollectionSummary> {
     let prompted = args.prompted_tasks()?;
     let options = args.bag.writer_options()?;
     let live = args.live_options()?;
+    let period = args.teleop_period()?;
     let mut demonstrator = args.demonstrator()?;
     let stop = stop_on_signals()?;
     let collection =
         Collection { main, protocol: args.protocol()?, out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
     let summary = if args.teleop && args.live {
-        crate::teleop::teleop_live(&collection, options, ros_args, live, &prompted)?
+        crate::teleop::teleop_live(&collection, options, ros_args, live, &prompted, period)?
     } else if args.teleop {
-        crate::teleop::teleop(&collection, options, &prompted)?
+        crate::teleop::teleop(&collection, options, &prompted, period)?
     } else if args.live {
         collect_live(&collection, options, ros_args, live, demonstrator.as_mut())?
     } else {

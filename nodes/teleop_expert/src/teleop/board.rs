@@ -17,6 +17,8 @@ pub struct Board {
     pub protocol: &'static str,
     /// Steps per episode (the protocol's limit).
     pub limit: u32,
+    /// Wall-clock time between steps (the teleop pace).
+    pub period: Duration,
     /// Resets so far (the current episode is `episodes - 1`).
     pub episodes: u64,
     /// Steps taken in the current episode.
@@ -46,7 +48,7 @@ pub struct Board {
 }
 
 impl Board {
-    pub(super) fn new(main: Task, protocol: &Protocol, env_tasks: Vec<Task>, prompted: &[Task]) -> Board {
+    pub(super) fn new(main: Task, protocol: &Protocol, env_tasks: Vec<Task>, prompted: &[Task], period: Duration) -> Board {
         let limit = match *protocol {
             Protocol::Reference { .. } => reference_episode_steps(main),
             Protocol::FreePlay { episode_steps, .. } => episode_steps,
@@ -55,6 +57,7 @@ impl Board {
             main,
             protocol: protocol.name(),
             limit,
+            period,
             episodes: 0,
             step: 0,
             drawn: None,
@@ -96,9 +99,13 @@ impl Board {
                 left.push(String::new());
             }
         }
-        let secs = |steps: u32| steps as f32 * TELEOP_PERIOD.as_secs_f32();
+        // Wall-clock seconds at the teleop pace (steps per second after the @): what the person
+        // has left.
+        let secs = |steps: u32| steps as f32 * self.period.as_secs_f32();
+        let pace = 1.0 / self.period.as_secs_f64();
+        let pace = if (pace - pace.round()).abs() < 1e-6 { format!("{pace:.0}") } else { format!("{pace:.2}") };
         left.push(format!(
-            "clock: ep {}  step {}/{}  {:.2}/{:.2} s",
+            "clock: ep {}  step {}/{}  {:.1}/{:.1} s @{pace}/s",
             self.episodes.saturating_sub(1),
             self.step,
             self.limit,

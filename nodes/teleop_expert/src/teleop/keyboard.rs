@@ -3,8 +3,8 @@
 
 use super::*;
 
-/// The person at the keyboard, as a [`Demonstrator`]: real-time 20 Hz steps, keys read during
-/// each control period.
+/// The person at the keyboard, as a [`Demonstrator`]: one step every `period` of wall-clock
+/// time (the teleop pace), keys read during each period.
 pub struct KeyboardDemonstrator {
     board: Rc<RefCell<Board>>,
     screen: Screen,
@@ -12,6 +12,7 @@ pub struct KeyboardDemonstrator {
     quit: bool,
     stop: std::sync::Arc<AtomicBool>,
     ready_pause: Duration,
+    period: Duration,
     last_tick: Instant,
     episode_seen: u64,
 }
@@ -22,6 +23,7 @@ impl KeyboardDemonstrator {
         screen: Screen,
         stop: std::sync::Arc<AtomicBool>,
         ready_pause: Duration,
+        period: Duration,
     ) -> KeyboardDemonstrator {
         KeyboardDemonstrator {
             board,
@@ -30,6 +32,7 @@ impl KeyboardDemonstrator {
             quit: false,
             stop,
             ready_pause,
+            period,
             last_tick: Instant::now(),
             episode_seen: 0,
         }
@@ -122,9 +125,9 @@ impl Demonstrator for KeyboardDemonstrator {
     }
 
     fn act(&mut self, _task: Task, _obs: &[f32; OBS_DIM]) -> [f32; 4] {
-        // The keys pressed during this control period decide the step at its end; a late
-        // period (a loaded machine) does not make the next one shorter.
-        let deadline = self.last_tick + TELEOP_PERIOD;
+        // The keys pressed during this period decide the step at its end; a late period (a
+        // loaded machine) does not make the next one shorter.
+        let deadline = self.last_tick + self.period;
         self.read_keys_until(deadline, true);
         self.last_tick = Instant::now().max(deadline);
         let action = self.keys.next_action();

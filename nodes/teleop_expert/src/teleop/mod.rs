@@ -3,7 +3,10 @@
 //! The guide draws the tasks (uniformly, exactly as for the scripted experts) and runs the same
 //! protocol; the terminal shows the prompted task, the episode clock, the drawn task's live
 //! (latched) success, the scene from above, and after every episode whether it succeeded and what
-//! was kept. Steps run in real time at 20 Hz. Every key press of a motion key moves the tool one
+//! was kept. Steps run at the teleop pace ([`DEFAULT_TELEOP_HZ`], `--teleop-hz`): each is still
+//! one 20 Hz control step of the environment, only the wall-clock time between them is longer,
+//! so the episode limits and the recorded simulation times are those of every other
+//! demonstrator. Every key press of a motion key moves the tool one
 //! step (1 cm) along its axis; presses queue up to [`MAX_QUEUED_STEPS`] steps per axis, so a held
 //! key (the terminal's auto-repeat) moves the tool continuously and stops at most that many steps
 //! after release. The gripper toggles with space or is set with `o` / `c`. `q`, Esc and Ctrl-C
@@ -48,8 +51,19 @@ pub use screen::*;
 /// another task's label, as the guide writes it).
 pub const TELEOP_SOURCE: &str = "teleop:keyboard";
 
-/// Control period: one step at the environment's control rate.
-pub const TELEOP_PERIOD: Duration = Duration::from_millis(1000 / lfgp_core::episode::CONTROL_HZ as u64);
+/// Steps per wall-clock second at the keyboard by default: at the control rate (20 Hz) a 90-step
+/// reach lasts 4.5 s, too short for a person to read the prompt and steer; at 5 Hz it lasts 18 s.
+pub const DEFAULT_TELEOP_HZ: f64 = 5.0;
+
+/// The wall-clock time between two teleop steps at `hz` steps per second: more than 0 and at most
+/// the control rate (faster than real time no person can follow).
+pub fn teleop_period(hz: f64) -> anyhow::Result<Duration> {
+    let control_hz = lfgp_core::episode::CONTROL_HZ as f64;
+    if !(hz.is_finite() && hz > 0.0 && hz <= control_hz) {
+        bail!("--teleop-hz must be above 0 and at most the control rate {control_hz} Hz, not {hz}");
+    }
+    Ok(Duration::from_secs_f64(1.0 / hz))
+}
 
 /// Pause after every reset, before the first step, so the person can read the new prompt.
 pub const READY_PAUSE: Duration = Duration::from_millis(1500);
@@ -173,9 +187,11 @@ fn episode_result(board: &Board, before: &Progress, after: &Progress, tasks: &[T
     }
 }
 
-/// Runs guided play with the person at the keyboard over any environment, handing kept episodes
-/// to `sink`, until the guide has its data, `max_episodes` episodes ran, the person quits, or
-/// `stop` is set. The terminal is restored before returning.
+/// Runs guided play with the person at the keyboard over any environment, one step every
+/// `period` of wall-clock time ([`teleop_period`]), handing kept episodes to `sink`, until the
+/// guide has its data, `max_episodes` episodes ran, the person quits, or `stop` is set. The
+/// terminal is restored before returning.
+#[allow(clippy::too_many_arguments)]
 pub fn run_session(
     guide: &mut Guide,
     protocol: &Protocol,
@@ -184,11 +200,12 @@ pub fn run_session(
     sink: &mut dyn Sink,
     max_episodes: u64,
     stop: std::sync::Arc<AtomicBool>,
+    period: Duration,
 ) -> anyhow::Result<()> {
     let prompted = guide.tasks().to_vec();
-    let board = Rc::new(RefCell::new(Board::new(main, protocol, env.tasks(), &prompted)));
+    let board = Rc::new(RefCell::new(Board::new(main, protocol, env.tasks(), &prompted, period)));
     let screen = Screen::enter()?;
-    let mut person = KeyboardDemonstrator::new(board.clone(), screen, stop, READY_PAUSE);
+    let mut person = KeyboardDemonstrator::new(board.clone(), screen, stop, READY_PAUSE, period);
     let mut scored = ScoredEnvironment { inner: env, board: board.clone() };
     while !guide.done() && guide.progress().episodes < max_episodes && !person.stop_requested() {
         let before = guide.progress().clone();
@@ -218,19 +235,20 @@ pub fn run_session(
     Ok(())
 }
 
-/// One keyboard session of collection `c` prompting `prompted` over `env`, recording into
-/// `sink`; the bag is finished with `finish` even when the session fails, so kept episodes
-/// survive.
+/// One keyboard session of collection `c` prompting `prompted` over `env` at one step every
+/// `period`, recording into `sink`; the bag is finished with `finish` even when the session
+/// fails, so kept episodes survive.
 fn keyboard_collection<S: Sink>(
     c: &Collection,
     prompted: Vec<Task>,
     env: &mut dyn Environment,
     mut sink: S,
     finish: impl FnOnce(S) -> anyhow::Result<lfgp_bags::BagMetadata>,
+    period: Duration,
 ) -> anyhow::Result<CollectionSummary> {
     let mut guide = Guide::new(c.main, prompted.clone(), c.protocol.clone(), c.seed);
     let start = Instant::now();
-    let session = run_session(&mut guide, &c.protocol, c.main, env, &mut sink, c.max_episodes, c.stop.clone());
+    let session = run_session(&mut guide, &c.protocol, c.main, env, &mut sink, c.max_episodes, c.stop.clone(), period);
     let metadata = finish(sink);
     session?;
     let metadata = metadata?;
@@ -244,9 +262,10 @@ fn keyboard_collection<S: Sink>(
 
 /// Keyboard teleop with the simulator in process: like [`lfgp_expert::collect::collect_with`] (the
 /// bag written with `options`), with the person as the demonstrator and the guide prompting
-/// `requested` tasks (all of the main task's list when empty). The bag is finished even when
-/// the session fails, so kept episodes survive.
-pub fn teleop(c: &Collection, options: WriterOptions, requested: &[Task]) -> anyhow::Result<CollectionSummary> {
+/// `requested` tasks (all of the main task's list when empty), one step every `period`. The bag
+/// is finished even when the session fails, so kept episodes survive; its times are simulation
+/// times (20 Hz), whatever the pace.
+pub fn teleop(c: &Collection, options: WriterOptions, requested: &[Task], period: Duration) -> anyhow::Result<CollectionSummary> {
     require_terminal()?;
     let prompted = prompted_tasks(c.main, requested)?;
     let env_tasks =
@@ -254,24 +273,26 @@ pub fn teleop(c: &Collection, options: WriterOptions, requested: &[Task]) -> any
     let cfg = lfgp_sim::EnvConfig { tasks: env_tasks.clone(), ..lfgp_sim::EnvConfig::default() };
     let mut env = PlayEnv::new(cfg, c.seed)?;
     let sink = BagSink::create_with(&c.out, c.main, prompted.clone(), env_tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
-    keyboard_collection(c, prompted, &mut env, sink, BagSink::finish)
+    keyboard_collection(c, prompted, &mut env, sink, BagSink::finish, period)
 }
 
 /// Keyboard teleop against a live environment over DDS (`sim_node` or a robot driver, in the
 /// namespace of `ros_args`): like [`crate::ros_env::collect_live`], with the person as the
-/// demonstrator and the guide prompting `requested` tasks (all when empty). The bag records what
-/// crossed the wire and is finished even when the session fails.
+/// demonstrator and the guide prompting `requested` tasks (all when empty), one step every
+/// `period`. The bag records what crossed the wire (log times when it arrived, header stamps
+/// from the environment's clock) and is finished even when the session fails.
 pub fn teleop_live(
     c: &Collection,
     options: WriterOptions,
     ros_args: lfgp_runtime::RosArgs,
     live: crate::ros_env::LiveOptions,
     requested: &[Task],
+    period: Duration,
 ) -> anyhow::Result<CollectionSummary> {
     require_terminal()?;
     let prompted = prompted_tasks(c.main, requested)?;
     let (mut env, sink) = crate::ros_env::start_live_collection(c, options, ros_args, live, &prompted)?;
-    keyboard_collection(c, prompted, &mut env, sink, crate::ros_env::WireSink::finish)
+    keyboard_collection(c, prompted, &mut env, sink, crate::ros_env::WireSink::finish, period)
 }
 
 #[cfg(test)]
@@ -356,7 +377,8 @@ mod tests {
     fn the_screen_shows_prompt_clock_success_and_fits_80_by_24() {
         let protocol = Protocol::Reference { regular_pairs: 80, extra_final_pairs: 20, main_task_pairs: None };
         let env_tasks = lfgp_sim::tasks::task_list(Task::Stack);
-        let mut board = Board::new(Task::Stack, &protocol, env_tasks.clone(), &[Task::CloseGripper]);
+        let mut board =
+            Board::new(Task::Stack, &protocol, env_tasks.clone(), &[Task::CloseGripper], teleop_period(DEFAULT_TELEOP_HZ).unwrap());
         board.episodes = 3;
         board.step = 27;
         board.drawn = Some(Task::CloseGripper);
@@ -368,18 +390,36 @@ mod tests {
         assert!(lines.iter().all(|l| l.chars().count() <= 80), "{lines:#?}");
         let text = lines.join("\n");
         assert!(text.contains("PROMPT: LIFT"), "{text}");
-        assert!(text.contains("clock: ep 2  step 27/90  1.35/4.50 s"), "{text}");
+        // Wall-clock seconds at the default 5 steps per second.
+        assert!(text.contains("clock: ep 2  step 27/90  5.4/18.0 s @5/s"), "{text}");
         assert!(text.contains("success: close_gripper YES"), "{text}");
         assert!(!text.contains("warm-up"), "the warm-up ended at step 15: {text}");
         board.step = 3;
         assert!(board.render().join("\n").contains("warm-up until step 15, then close_gripper"));
+        // At the control rate the clock is real time; an uneven pace shows two decimals.
+        board.period = teleop_period(20.0).unwrap();
+        board.step = 4;
+        assert!(board.render().join("\n").contains("step 4/90  0.2/4.5 s @20/s"));
+        board.period = teleop_period(2.5).unwrap();
+        assert!(board.render().join("\n").contains("@2.50/s"));
+    }
+
+    #[test]
+    fn the_pace_is_above_zero_and_at_most_the_control_rate() {
+        assert_eq!(teleop_period(DEFAULT_TELEOP_HZ).unwrap(), Duration::from_millis(200));
+        assert_eq!(teleop_period(20.0).unwrap(), Duration::from_millis(50));
+        for bad in [0.0, -1.0, 20.5, f64::NAN, f64::INFINITY] {
+            let err = teleop_period(bad).unwrap_err().to_string();
+            assert!(err.contains("--teleop-hz") && err.contains("20 Hz"), "{bad}: {err}");
+        }
     }
 
     #[test]
     fn episode_results_say_what_was_kept() {
         let protocol = Protocol::Reference { regular_pairs: 80, extra_final_pairs: 20, main_task_pairs: None };
         let tasks = vec![Task::CloseGripper];
-        let mut board = Board::new(Task::Stack, &protocol, lfgp_sim::tasks::task_list(Task::Stack), &tasks);
+        let mut board =
+            Board::new(Task::Stack, &protocol, lfgp_sim::tasks::task_list(Task::Stack), &tasks, teleop_period(DEFAULT_TELEOP_HZ).unwrap());
         board.episodes = 1;
         board.drawn = Some(Task::CloseGripper);
         let before = Progress { pairs: vec![(0, 0)], ..Progress::default() };
