@@ -1,7 +1,7 @@
 //! Update batches drawn from a stream of their own, so they do not depend on the learner.
 
 use candle_core::{DType, Device, Tensor};
-use lfgp_learner::{DiscBatch, NetworkSizes, SacBatch};
+use lfgp_learner::{DiscBatch, NetworkSizes, SacBatch, UpdateMetrics};
 use lfgp_policy::Noise;
 
 /// A SAC batch and a discriminator batch of `rows` rows for `tasks` tasks from stream `seed`:
@@ -25,4 +25,23 @@ pub fn batches(seed: u64, sizes: NetworkSizes, tasks: usize, rows: usize, absorb
         expert_action: (0..tasks).map(|_| act(&mut g)).collect(),
     };
     (sac, disc)
+}
+
+/// Every scalar of an update's metrics, SAC part first.
+pub fn metrics(m: &UpdateMetrics) -> [f64; 12] {
+    let s = &m.sac;
+    [
+        s.critic_loss,
+        s.policy_loss,
+        s.alpha_loss,
+        s.alpha_mean,
+        s.log_prob_mean,
+        s.q_mean,
+        s.critic_grad_norm,
+        s.policy_grad_norm,
+        m.disc_bce,
+        m.disc_gradient_penalty,
+        m.disc_expert_accuracy,
+        m.reward_mean,
+    ]
 }

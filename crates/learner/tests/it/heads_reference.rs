@@ -9,7 +9,7 @@
 //! when a change of the numbers is intended).
 
 use candle_core::{DType, Device, Tensor};
-use lfgp_learner::{Learner, LearnerConfig, NetworkSizes, UpdateMetrics};
+use lfgp_learner::{Learner, LearnerConfig, NetworkSizes};
 use lfgp_policy::MultitaskActorCritic;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -22,24 +22,6 @@ fn reference_file() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/lfgp_f32_updates.safetensors")
 }
 
-fn metrics(m: &UpdateMetrics) -> Vec<f64> {
-    let s = &m.sac;
-    vec![
-        s.critic_loss,
-        s.policy_loss,
-        s.alpha_loss,
-        s.alpha_mean,
-        s.log_prob_mean,
-        s.q_mean,
-        s.critic_grad_norm,
-        s.policy_grad_norm,
-        m.disc_bce,
-        m.disc_gradient_penalty,
-        m.disc_expert_accuracy,
-        m.reward_mean,
-    ]
-}
-
 /// The checkpoint tensors after the updates, plus `metrics/<k>` for update k (f64).
 fn outcome(threads: usize) -> HashMap<String, Tensor> {
     let mut learner = Learner::<MultitaskActorCritic>::new(SIZES, LearnerConfig::default(), 21, DType::F32, &Device::Cpu).unwrap();
@@ -48,7 +30,7 @@ fn outcome(threads: usize) -> HashMap<String, Tensor> {
     for k in 0..UPDATES {
         let (s, d) = crate::batches::batches(900 + k, SIZES, SIZES.tasks, ROWS, 3, DType::F32);
         let m = learner.update(&s, &d).unwrap();
-        out.insert(format!("metrics/{k}"), Tensor::new(metrics(&m), &Device::Cpu).unwrap());
+        out.insert(format!("metrics/{k}"), Tensor::new(&crate::batches::metrics(&m)[..], &Device::Cpu).unwrap());
     }
     out.extend(learner.checkpoint_tensors().into_iter().map(|(n, t)| (n, t.contiguous().unwrap())));
     out

@@ -48,24 +48,6 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-3)
 }
 
-fn metrics(m: &UpdateMetrics) -> [f64; 12] {
-    let s = &m.sac;
-    [
-        s.critic_loss,
-        s.policy_loss,
-        s.alpha_loss,
-        s.alpha_mean,
-        s.log_prob_mean,
-        s.q_mean,
-        s.critic_grad_norm,
-        s.policy_grad_norm,
-        m.disc_bce,
-        m.disc_gradient_penalty,
-        m.disc_expert_accuracy,
-        m.reward_mean,
-    ]
-}
-
 fn check<M: LearnerNetworks>(tasks: usize) {
     let one = run::<M>(tasks, 1);
     for threads in [2, 3] {
@@ -78,7 +60,7 @@ fn check<M: LearnerNetworks>(tasks: usize) {
                 assert!(close(*x, *y), "{name} on {threads} threads: {y} vs {x} on one");
             }
         }
-        for (x, y) in metrics(&one.metrics).iter().zip(metrics(&many.metrics)) {
+        for (x, y) in crate::batches::metrics(&one.metrics).iter().zip(crate::batches::metrics(&many.metrics)) {
             assert!(close(*x, y), "metric on {threads} threads: {y} vs {x}");
         }
         // The other parts' products ran on other threads.
@@ -86,7 +68,7 @@ fn check<M: LearnerNetworks>(tasks: usize) {
         // Bit for bit again on the same count.
         let again = run::<M>(tasks, threads);
         assert!(again.tensors == many.tensors, "{threads} threads: a second run differs");
-        assert_eq!(metrics(&again.metrics), metrics(&many.metrics));
+        assert_eq!(crate::batches::metrics(&again.metrics), crate::batches::metrics(&many.metrics));
     }
     // The updates moved the weights (equal results of a frozen learner would prove nothing).
     let fresh = Learner::<M>::new(NetworkSizes { tasks, ..SIZES }, LearnerConfig::default(), 9, DType::F64, &Device::Cpu).unwrap();

@@ -17,11 +17,7 @@ pub const HEAD_INDEX: &str = "*";
 /// One layer of T heads: `y_t = x_t W_tᵀ + b_t`, `W` `(T, out, in)`, `b` `(T, out)`.
 #[derive(Debug, Clone)]
 pub struct StackedLinear {
-    weight: Var,
-    bias: Var,
-    weight_view: Tensor,
-    bias_view: Tensor,
-    target: Option<(Tensor, Tensor)>,
+    params: LayerParams,
 }
 
 impl StackedLinear {
@@ -33,43 +29,34 @@ impl StackedLinear {
         }
         let stack =
             |f: &dyn Fn(&Linear) -> Tensor| -> Result<Tensor> { Tensor::stack(&layers.iter().map(|l| f(l)).collect::<Vec<_>>(), 0) };
-        let weight = Var::from_tensor(&stack(&|l| l.weight(Weights::Online).clone())?)?;
-        let bias = Var::from_tensor(&stack(&|l| l.bias(Weights::Online).clone())?)?;
-        Ok(Self { weight_view: weight.as_detached_tensor(), bias_view: bias.as_detached_tensor(), weight, bias, target: None })
+        let weight = stack(&|l| l.weight(Weights::Online).clone())?;
+        let bias = stack(&|l| l.bias(Weights::Online).clone())?;
+        Ok(Self { params: LayerParams::new(&weight, &bias)? })
     }
 
     /// Gives the layer a target copy (equal to the current weights).
     pub fn add_target(&mut self) -> Result<()> {
-        self.target = Some((self.weight.as_tensor().copy()?.detach(), self.bias.as_tensor().copy()?.detach()));
-        Ok(())
+        self.params.add_target()
     }
 
     /// Number of heads.
     pub fn heads(&self) -> usize {
-        self.weight.dims()[0]
+        self.params.weight.dims()[0]
     }
 
     /// Input width.
     pub fn in_dim(&self) -> usize {
-        self.weight.dims()[2]
+        self.params.weight.dims()[2]
     }
 
     /// The weights `(T, out, in)` as read by `view`.
     pub fn weight(&self, view: Weights) -> &Tensor {
-        match (view, &self.target) {
-            (Weights::Online, _) => self.weight.as_tensor(),
-            (Weights::Target, Some((w, _))) => w,
-            _ => &self.weight_view,
-        }
+        self.params.weight(view)
     }
 
     /// The biases `(T, out)` as read by `view`.
     pub fn bias(&self, view: Weights) -> &Tensor {
-        match (view, &self.target) {
-            (Weights::Online, _) => self.bias.as_tensor(),
-            (Weights::Target, Some((_, b))) => b,
-            _ => &self.bias_view,
-        }
+        self.params.bias(view)
     }
 
     /// Every head on `x`: `(n, in)` read by all heads, or `(T, n, in)`, one slice per head;
@@ -108,26 +95,20 @@ impl StackedLinear {
 
     /// The variables, named `<prefix>.*.<layer>.weight|bias`.
     fn vars(&self, prefix: &str, layer: usize) -> Vec<(String, Var)> {
-        vec![(stacked_name(prefix, layer, "weight"), self.weight.clone()), (stacked_name(prefix, layer, "bias"), self.bias.clone())]
+        self.params.vars(stacked_names(prefix, layer))
     }
 
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
-        match &self.target {
-            Some((w, b)) => vec![(self.weight.as_tensor().clone(), w.clone()), (self.bias.as_tensor().clone(), b.clone())],
-            None => Vec::new(),
-        }
+        self.params.target_pairs()
     }
 
     fn target_tensors(&self, prefix: &str, layer: usize) -> Vec<(String, Tensor)> {
-        match &self.target {
-            Some((w, b)) => vec![(stacked_name(prefix, layer, "weight"), w.clone()), (stacked_name(prefix, layer, "bias"), b.clone())],
-            None => Vec::new(),
-        }
+        self.params.target_tensors(stacked_names(prefix, layer))
     }
 }
 
-fn stacked_name(prefix: &str, layer: usize, what: &str) -> String {
-    format!("{prefix}.{HEAD_INDEX}.{layer}.{what}")
+fn stacked_names(prefix: &str, layer: usize) -> [String; 2] {
+    [format!("{prefix}.{HEAD_INDEX}.{layer}.weight"), format!("{prefix}.{HEAD_INDEX}.{layer}.bias")]
 }
 
 /// Whether the CPU custom op runs these operands (f32 or f64 on the CPU, one dtype, weight rows
@@ -153,7 +134,14 @@ fn stacked(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
 /// [`stacked`] with candle's own ops (the path of CUDA and of dtypes the CPU op lacks).
 pub(crate) fn candle_stacked(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool) -> Result<Tensor> {
     let wt = w.transpose(1, 2)?;
-    let y = if x.rank() == 2 { x.broadcast_matmul(&wt)? } else { x.matmul(&wt)? };
+    let y = if x.rank() == 2 {
+        // One copy of the shared input per head: a batch stride of 0 is not a layout every
+        // backend's batched matmul takes.
+        let (n, input) = x.dims2()?;
+        x.unsqueeze(0)?.broadcast_as((w.dim(0)?, n, input))?.contiguous()?.matmul(&wt)?
+    } else {
+        x.matmul(&wt)?
+    };
     let y = y.broadcast_add(&b.unsqueeze(1)?)?;
     if relu { y.relu() } else { Ok(y) }
 }
@@ -427,7 +415,7 @@ mod tests {
             }
             // Central differences in every weight and bias element.
             let loss = || weighted_sum(&stacked(x.as_tensor(), w, b, true).unwrap()).to_scalar::<f64>().unwrap();
-            for var in [&layer.weight, &layer.bias] {
+            for var in [&layer.params.weight, &layer.params.bias] {
                 let base = values(var.as_tensor());
                 let grad = values(g.get(var.as_tensor()).unwrap());
                 for j in 0..base.len() {

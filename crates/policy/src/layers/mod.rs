@@ -32,14 +32,71 @@ pub enum Weights {
     Target,
 }
 
-/// One `y = x Wᵀ + b` layer, PyTorch layout: `weight` is `(out, in)`, `bias` is `(out,)`.
+/// A layer's trainable weight and bias, detached views of them and an optional target copy: the
+/// three [`Weights`] views every layer kind ([`Linear`], [`StackedLinear`]) offers.
 #[derive(Debug, Clone)]
-pub struct Linear {
+struct LayerParams {
     weight: Var,
     bias: Var,
     weight_view: Tensor,
     bias_view: Tensor,
     target: Option<(Tensor, Tensor)>,
+}
+
+impl LayerParams {
+    /// Variables holding contiguous copies of `weight` and `bias`, without a target.
+    fn new(weight: &Tensor, bias: &Tensor) -> Result<Self> {
+        let weight = Var::from_tensor(&weight.contiguous()?)?;
+        let bias = Var::from_tensor(&bias.contiguous()?)?;
+        Ok(Self { weight_view: weight.as_detached_tensor(), bias_view: bias.as_detached_tensor(), weight, bias, target: None })
+    }
+
+    fn add_target(&mut self) -> Result<()> {
+        self.target = Some((self.weight.as_tensor().copy()?.detach(), self.bias.as_tensor().copy()?.detach()));
+        Ok(())
+    }
+
+    fn weight(&self, view: Weights) -> &Tensor {
+        match (view, &self.target) {
+            (Weights::Online, _) => self.weight.as_tensor(),
+            (Weights::Target, Some((w, _))) => w,
+            _ => &self.weight_view,
+        }
+    }
+
+    fn bias(&self, view: Weights) -> &Tensor {
+        match (view, &self.target) {
+            (Weights::Online, _) => self.bias.as_tensor(),
+            (Weights::Target, Some((_, b))) => b,
+            _ => &self.bias_view,
+        }
+    }
+
+    /// The variables under the names `[weight, bias]`.
+    fn vars(&self, [weight, bias]: [String; 2]) -> Vec<(String, Var)> {
+        vec![(weight, self.weight.clone()), (bias, self.bias.clone())]
+    }
+
+    fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
+        match &self.target {
+            Some((w, b)) => vec![(self.weight.as_tensor().clone(), w.clone()), (self.bias.as_tensor().clone(), b.clone())],
+            None => Vec::new(),
+        }
+    }
+
+    /// The target tensors under the names `[weight, bias]`; empty without a target.
+    fn target_tensors(&self, [weight, bias]: [String; 2]) -> Vec<(String, Tensor)> {
+        match &self.target {
+            Some((w, b)) => vec![(weight, w.clone()), (bias, b.clone())],
+            None => Vec::new(),
+        }
+    }
+}
+
+/// One `y = x Wᵀ + b` layer, PyTorch layout: `weight` is `(out, in)`, `bias` is `(out,)`.
+#[derive(Debug, Clone)]
+pub struct Linear {
+    params: LayerParams,
 }
 
 impl Linear {
@@ -60,43 +117,32 @@ impl Linear {
         if bias.dims1()? != out_dim {
             candle_core::bail!("bias has {} entries for a weight with {out_dim} rows", bias.dims1()?);
         }
-        let weight = Var::from_tensor(&weight.contiguous()?)?;
-        let bias = Var::from_tensor(&bias.contiguous()?)?;
-        Ok(Self { weight_view: weight.as_detached_tensor(), bias_view: bias.as_detached_tensor(), weight, bias, target: None })
+        Ok(Self { params: LayerParams::new(weight, bias)? })
     }
 
     /// Gives this layer a target copy (initialised equal to the current weights).
     pub fn add_target(&mut self) -> Result<()> {
-        self.target = Some((self.weight.as_tensor().copy()?.detach(), self.bias.as_tensor().copy()?.detach()));
-        Ok(())
+        self.params.add_target()
     }
 
     /// Input width.
     pub fn in_dim(&self) -> usize {
-        self.weight.dims()[1]
+        self.params.weight.dims()[1]
     }
 
     /// Output width.
     pub fn out_dim(&self) -> usize {
-        self.weight.dims()[0]
+        self.params.weight.dims()[0]
     }
 
     /// The weight `(out, in)` as read by `view`.
     pub fn weight(&self, view: Weights) -> &Tensor {
-        match (view, &self.target) {
-            (Weights::Online, _) => self.weight.as_tensor(),
-            (Weights::Target, Some((w, _))) => w,
-            _ => &self.weight_view,
-        }
+        self.params.weight(view)
     }
 
     /// The bias `(out,)` as read by `view`.
     pub fn bias(&self, view: Weights) -> &Tensor {
-        match (view, &self.target) {
-            (Weights::Online, _) => self.bias.as_tensor(),
-            (Weights::Target, Some((_, b))) => b,
-            _ => &self.bias_view,
-        }
+        self.params.bias(view)
     }
 
     /// `x Wᵀ + b` for `x` of shape `(n, in)`.
@@ -144,24 +190,23 @@ impl Linear {
 
     /// The trainable variables, named `<prefix>.weight` and `<prefix>.bias`.
     pub fn vars(&self, prefix: &str) -> Vec<(String, Var)> {
-        vec![(format!("{prefix}.weight"), self.weight.clone()), (format!("{prefix}.bias"), self.bias.clone())]
+        self.params.vars(names(prefix))
     }
 
     /// (online, target) tensor pairs, for Polyak averaging; empty without a target.
     pub fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
-        match &self.target {
-            Some((w, b)) => vec![(self.weight.as_tensor().clone(), w.clone()), (self.bias.as_tensor().clone(), b.clone())],
-            None => Vec::new(),
-        }
+        self.params.target_pairs()
     }
 
     /// The target tensors, named like [`Linear::vars`]; empty without a target.
     pub fn target_tensors(&self, prefix: &str) -> Vec<(String, Tensor)> {
-        match &self.target {
-            Some((w, b)) => vec![(format!("{prefix}.weight"), w.clone()), (format!("{prefix}.bias"), b.clone())],
-            None => Vec::new(),
-        }
+        self.params.target_tensors(names(prefix))
     }
+}
+
+/// `<prefix>.weight` and `<prefix>.bias`.
+fn names(prefix: &str) -> [String; 2] {
+    [format!("{prefix}.weight"), format!("{prefix}.bias")]
 }
 
 /// `x wᵀ + b` (then a ReLU if `relu`) for `x` `(n, in)`, `w` `(out, in)`, `b` `(out,)`: the

@@ -242,6 +242,34 @@ pub(super) fn linear_fwd<T: HostFloat>(
     Ok((y, Shape::from((n, out))))
 }
 
+/// A layer's forward on host slices: input, weight and bias with their layouts, and the ReLU flag.
+pub(super) type HostLayerFwd<T> = fn(&[T], &Layout, &[T], &Layout, &[T], &Layout, bool) -> Result<(Vec<T>, Shape)>;
+
+/// The `cpu_fwd` of a layer op: `f32` or `f64` on (input, weight, bias) storages of one dtype.
+pub(super) fn host_fwd3(
+    name: &str,
+    [(s1, l1), (s2, l2), (s3, l3)]: [(&CpuStorage, &Layout); 3],
+    relu: bool,
+    f32: HostLayerFwd<f32>,
+    f64: HostLayerFwd<f64>,
+) -> Result<(CpuStorage, Shape)> {
+    match (s1, s2, s3) {
+        (CpuStorage::F32(x), CpuStorage::F32(w), CpuStorage::F32(b)) => {
+            f32(x, l1, w, l2, b, l3, relu).map(|(y, s)| (CpuStorage::F32(y), s))
+        }
+        (CpuStorage::F64(x), CpuStorage::F64(w), CpuStorage::F64(b)) => {
+            f64(x, l1, w, l2, b, l3, relu).map(|(y, s)| (CpuStorage::F64(y), s))
+        }
+        _ => candle_core::bail!("{name}: input, weight and bias must all be f32 or all f64"),
+    }
+}
+
+/// The gradient at a layer's output before its ReLU (`relu`: masked where the output `y` is 0).
+pub(super) fn output_grad(grad: &Tensor, y: &Tensor, relu: bool) -> Result<Tensor> {
+    let g = grad.contiguous()?;
+    if relu { g.apply_op2_no_bwd(y, &ReluMask) } else { Ok(g) }
+}
+
 impl candle_core::CustomOp3 for LinearOp {
     fn name(&self) -> &'static str {
         if self.relu { "lfgp-linear-relu" } else { "lfgp-linear" }
@@ -256,17 +284,7 @@ impl candle_core::CustomOp3 for LinearOp {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        match (s1, s2, s3) {
-            (CpuStorage::F32(x), CpuStorage::F32(w), CpuStorage::F32(b)) => {
-                let (y, shape) = linear_fwd(x, l1, w, l2, b, l3, self.relu)?;
-                Ok((CpuStorage::F32(y), shape))
-            }
-            (CpuStorage::F64(x), CpuStorage::F64(w), CpuStorage::F64(b)) => {
-                let (y, shape) = linear_fwd(x, l1, w, l2, b, l3, self.relu)?;
-                Ok((CpuStorage::F64(y), shape))
-            }
-            _ => candle_core::bail!("{}: input, weight and bias must all be f32 or all f64", self.name()),
-        }
+        host_fwd3(self.name(), [(s1, l1), (s2, l2), (s3, l3)], self.relu, linear_fwd::<f32>, linear_fwd::<f64>)
     }
 
     fn bwd(
@@ -277,10 +295,7 @@ impl candle_core::CustomOp3 for LinearOp {
         y: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let mut g = grad.contiguous()?;
-        if self.relu {
-            g = g.apply_op2_no_bwd(y, &ReluMask)?;
-        }
+        let g = output_grad(grad, y, self.relu)?;
         // Only what some variable can receive: detached weights and untracked inputs get none.
         let gx =
             if x.track_op() { Some(g.apply_op2_no_bwd(&w.contiguous()?, &HostMatmulOp { lhs_t: false, rhs_t: false })?) } else { None };

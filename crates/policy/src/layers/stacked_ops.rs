@@ -4,7 +4,7 @@
 //! are independent and as large as before); what the batching saves is candle's per-op work,
 //! T times over, forward and backward.
 
-use super::ops::{ReluMask, slice_of};
+use super::ops::{host_fwd3, output_grad, slice_of};
 use super::*;
 use candle_core::{CpuStorage, CustomOp1, CustomOp2, Layout, Shape};
 
@@ -75,17 +75,7 @@ impl candle_core::CustomOp3 for StackedLinearOp {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        match (s1, s2, s3) {
-            (CpuStorage::F32(x), CpuStorage::F32(w), CpuStorage::F32(b)) => {
-                let (y, shape) = stacked_fwd(x, l1, w, l2, b, l3, self.relu)?;
-                Ok((CpuStorage::F32(y), shape))
-            }
-            (CpuStorage::F64(x), CpuStorage::F64(w), CpuStorage::F64(b)) => {
-                let (y, shape) = stacked_fwd(x, l1, w, l2, b, l3, self.relu)?;
-                Ok((CpuStorage::F64(y), shape))
-            }
-            _ => candle_core::bail!("{}: input, weight and bias must all be f32 or all f64", self.name()),
-        }
+        host_fwd3(self.name(), [(s1, l1), (s2, l2), (s3, l3)], self.relu, stacked_fwd::<f32>, stacked_fwd::<f64>)
     }
 
     fn bwd(
@@ -96,10 +86,7 @@ impl candle_core::CustomOp3 for StackedLinearOp {
         y: &Tensor,
         grad: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let mut g = grad.contiguous()?;
-        if self.relu {
-            g = g.apply_op2_no_bwd(y, &ReluMask)?;
-        }
+        let g = output_grad(grad, y, self.relu)?;
         // Only what some variable can receive, as the single-head layer does.
         let gx = if x.track_op() { Some(g.apply_op2_no_bwd(&w.contiguous()?, &StackedInputGrad { shared: x.rank() == 2 })?) } else { None };
         let gw = if w.track_op() { Some(g.apply_op2_no_bwd(&x.contiguous()?, &StackedWeightGrad)?) } else { None };

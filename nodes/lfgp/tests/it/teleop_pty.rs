@@ -256,6 +256,19 @@ fn commands_close_the_gripper(bag: &Path, namespace: &str) -> bool {
     reader.messages_on(&[topic.as_str()]).unwrap().any(|m| m.unwrap().decode::<CommandMsg>().unwrap().action[3] > 0.0)
 }
 
+/// The shell command line of an in-process `lfgp expert --teleop` for Stack with `args`: stderr
+/// goes to a file so log lines cannot disturb the screen, and the shell keeps the pane open after
+/// lfgp exits so the summary stays readable.
+fn expert_script(args: &str, bag: &Path, err_file: &Path, rc_file: &Path) -> String {
+    format!(
+        "{} expert --teleop --main-task stack {args} --pairs-per-task 100 --out {} 2>{}; echo $? >{}; sleep 120",
+        shell_quote(Path::new(env!("CARGO_BIN_EXE_lfgp"))),
+        shell_quote(bag),
+        shell_quote(err_file),
+        shell_quote(rc_file)
+    )
+}
+
 /// Starts `command` (a shell command line) in a detached 100×30 tmux session of its own server.
 fn tmux_session(root: &Path, command: &str) -> Tmux {
     let tmux = Tmux { socket: root.join("tmux.sock") };
@@ -270,15 +283,7 @@ fn teleop_through_a_pseudo_terminal_records_a_labelled_episode() {
     let root = scratch("pty");
     let root = root.path();
     let (bag, rc_file, err_file) = (root.join("bag"), root.join("rc"), root.join("stderr"));
-    // stderr goes to a file so log lines cannot disturb the screen; the shell keeps the pane
-    // open after lfgp exits so the summary stays readable.
-    let script = format!(
-        "{} expert --teleop --main-task stack --tasks close_gripper --pairs-per-task 100 --seed 7 --out {} 2>{}; echo $? >{}; sleep 120",
-        shell_quote(Path::new(env!("CARGO_BIN_EXE_lfgp"))),
-        shell_quote(&bag),
-        shell_quote(&err_file),
-        shell_quote(&rc_file)
-    );
+    let script = expert_script("--tasks close_gripper --seed 7", &bag, &err_file, &rc_file);
     let tmux = tmux_session(root, &script);
     let seen = solve(&tmux, &rc_file, &err_file, &CLOSE_GRIPPER);
     assert!(seen.prompt, "the screen never prompted close_gripper:\n{}", seen.last_screen);
@@ -302,13 +307,7 @@ fn teleop_completes_a_reach_prompt_at_the_default_pace() {
     let root = scratch("reach");
     let root = root.path();
     let (bag, rc_file, err_file) = (root.join("bag"), root.join("rc"), root.join("stderr"));
-    let script = format!(
-        "{} expert --teleop --main-task stack --tasks reach --pairs-per-task 100 --seed 3 --out {} 2>{}; echo $? >{}; sleep 120",
-        shell_quote(Path::new(env!("CARGO_BIN_EXE_lfgp"))),
-        shell_quote(&bag),
-        shell_quote(&err_file),
-        shell_quote(&rc_file)
-    );
+    let script = expert_script("--tasks reach --seed 3", &bag, &err_file, &rc_file);
     let tmux = tmux_session(root, &script);
     let started = Instant::now();
     let seen = solve(&tmux, &rc_file, &err_file, &REACH);
