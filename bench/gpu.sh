@@ -48,6 +48,6 @@ step() {
 
 step bench-paper 90 '^learner ' "$bin" bench learner --device cuda --method lfgp --rounds 2 --updates 50
 step bench-batch-1024 90 '^learner ' "$bin" bench learner --device cuda --method lfgp --batch 1024 --rounds 2 --updates 30
-step launch-stack 240 env_steps_per_s_with_updates "$bin" launch params/stack_lfgp.yaml --seeds 1 --out "$out/stack-launch" --ros-args \
+step launch-stack 240 env_steps_per_s_with_updates "$bin" launch params/stack_lfgp.yaml --out "$out/stack-launch" --ros-args -p launch:seeds:=[] \
   -p device:=cuda -p total_env_steps:=35000 -p buffer_warmup:=5000 -p exploration_steps:=5000 \
   -p eval_every_steps:=35000 -p eval_episodes:=5 -p checkpoint_every_updates:=100000

@@ -115,12 +115,20 @@ fn loss_is_the_sum_of_per_task_mean_squared_errors() {
         let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
         assert!(scale > 0.0 && a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-5 * scale), "{name}: {a:?} vs {b:?}");
     }
-    // Batches of different lengths run task by task.
+    // Batches of different lengths run task by task, each term the mean over its own rows.
     batches[1].obs.truncate(15 * ROW_DIM);
     batches[1].actions.truncate(15 * ACTION_DIM);
     batches[1].next_obs.truncate(15 * ROW_DIM);
-    let uneven = learner.loss(&batches, Weights::Detached).unwrap().to_scalar::<f32>().unwrap();
-    assert!(uneven.is_finite() && (uneven as f64 - loss).abs() > 0.0);
+    let uneven = learner.loss(&batches, Weights::Detached).unwrap().to_scalar::<f32>().unwrap() as f64;
+    let mut expected = 0.0;
+    for (task, batch) in batches.iter().enumerate() {
+        let rows = batch.len();
+        let obs = Tensor::from_slice(&batch.obs, (rows, ROW_DIM), &Device::Cpu).unwrap();
+        let predicted = learner.net().mean_action(&obs, task).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let se: f64 = predicted.iter().zip(&batch.actions).map(|(p, a)| ((p - a) as f64).powi(2)).sum();
+        expected += se / (rows * ACTION_DIM) as f64;
+    }
+    assert!((uneven - expected).abs() < 1e-5, "{uneven} vs {expected}");
 }
 
 #[test]
