@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-cores=(lfgp-core lfgp-sim lfgp-policy lfgp-learner lfgp-bags lfgp-expert lfgp-report)
+cores=(lfgp-core lfgp-sim lfgp-policy lfgp-learner lfgp-bags lfgp-expert lfgp-report lfgp-lerobot)
 forbidden=(ros2-client rustdds tokio futures mio clap indicatif)
 
 errors=$(mktemp)

@@ -40,6 +40,7 @@ macro_rules! with_message_types {
             ::lfgp_msgs::srv::ResetEnvResponse,
             ::lfgp_msgs::rosgraph_msgs::msg::Clock,
             ::lfgp_msgs::sensor_msgs::msg::CompressedImage,
+            ::lfgp_msgs::service_msgs::msg::ServiceEventInfo,
             ::lfgp_msgs::sensor_msgs::msg::JointState,
             ::lfgp_msgs::std_msgs::msg::ColorRGBA,
             ::lfgp_msgs::std_msgs::msg::Header,

@@ -14,6 +14,7 @@ Prints one JSON line with the counts; exits non-zero on the first difference.
 """
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -36,8 +37,10 @@ def fail(msg):
 
 def plain(value):
     """Decoded message (either library) -> plain JSON-like Python values."""
-    if hasattr(value, "__dataclass_fields__"):
-        return {k: plain(getattr(value, k)) for k in value.__dataclass_fields__ if k != "__msgtype__"}
+    if dataclasses.is_dataclass(value):
+        # Types rosbags builds from a bag's own definitions list the constants (Marker.CUBE, ...)
+        # as fields too; ROS field names are lower case and constant names upper case.
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value) if f.name != "__msgtype__" and not f.name.isupper()}
     if hasattr(value, "__slots__") and not isinstance(value, (str, bytes)):
         return {k: plain(getattr(value, k)) for k in value.__slots__}
     if hasattr(value, "tolist"):  # numpy arrays and scalars

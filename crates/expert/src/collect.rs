@@ -1,14 +1,23 @@
 //! Collecting a dataset: the guide, an environment, a demonstrator and the bag recorder wired
 //! together. The recorded bag holds what the topics of a live collection carry — `observation`,
 //! `command` (its `task` is the label), `intention` and `task_status` — with a collection clock
-//! of 50 ms per control step, so `lfgp bag play` replays it at the real rate.
+//! of 50 ms per control step, so `lfgp bag play` replays it at the real rate. By default it also
+//! holds the scene a viewer needs (`joint_states`, `/tf`, `markers` at every observation with its
+//! stamp, and the latched `robot_description` and `/tf_static`), so RViz, Foxglove or Rerun show
+//! the robot and the blocks moving; [`BagSink::without_scene`] leaves them out.
 
 use crate::guide::{Environment, IntentionEvent, Outcome, Sink, Transition};
 use lfgp_bags::{BagWriter, Qos, WriterOptions};
 use lfgp_core::progress::{NoProgress, Progress};
 use lfgp_msgs::builtin_interfaces::msg::Time;
 use lfgp_msgs::msg::{Command, Intention, Observation, StepId, TaskStatus};
+use lfgp_msgs::sensor_msgs::msg::JointState;
 use lfgp_msgs::std_msgs::msg::Header;
+use lfgp_msgs::std_msgs::msg::String as StringMsg;
+use lfgp_msgs::tf2_msgs::msg::TFMessage;
+use lfgp_msgs::visualization_msgs::msg::MarkerArray;
+use lfgp_sim::robot::PandaModel;
+use lfgp_sim::scene_messages::{SceneState, robot_description, scene_messages, static_transforms};
 use lfgp_sim::{OBS_DIM, PlayEnv, ResetVariant, Task};
 use std::path::Path;
 
@@ -26,6 +35,10 @@ impl Environment for PlayEnv {
     fn tasks(&self) -> Vec<Task> {
         self.config().tasks.clone()
     }
+
+    fn scene(&self) -> Option<SceneState> {
+        Some(self.scene_state())
+    }
 }
 
 /// Control period of the collection clock (ns).
@@ -34,6 +47,8 @@ const STEP_NS: u64 = 50_000_000;
 const EPISODE_GAP_NS: u64 = 1_000_000_000;
 /// Frame of observations.
 const BASE_FRAME: &str = "panda_link0";
+/// The scene's topics in a bag (those of a `sim_node` in `/lfgp`).
+const SCENE_TOPICS: [&str; 5] = ["/lfgp/joint_states", "/tf", "/lfgp/markers", "/lfgp/robot_description", "/tf_static"];
 
 /// Writes kept episodes into a rosbag2 bag.
 pub struct BagSink {
@@ -43,6 +58,10 @@ pub struct BagSink {
     guide_tasks: Vec<Task>,
     clock_ns: u64,
     episodes: u64,
+    /// The model the scene's link frames are computed with, while the scene is recorded.
+    scene: Option<PandaModel>,
+    /// Whether the scene's topics and latched messages are in the bag yet.
+    scene_started: bool,
 }
 
 fn stamp(ns: u64) -> Time {
@@ -95,7 +114,39 @@ impl BagSink {
             guide_tasks,
             clock_ns: start,
             episodes: 0,
+            scene: Some(PandaModel::load()?),
+            scene_started: false,
         })
+    }
+
+    /// Records only the four contract topics, not the scene (`--no-scene`).
+    pub fn without_scene(mut self) -> BagSink {
+        self.scene = None;
+        self
+    }
+
+    /// The scene of one observation, at its stamp, where the environment gave it; the first one
+    /// declares the scene's topics and writes the latched URDF and zone frames before it.
+    fn scene_at(&mut self, state: Option<&SceneState>, t: u64) -> anyhow::Result<()> {
+        let (Some(_), Some(state)) = (&self.scene, state) else { return Ok(()) };
+        if !self.scene_started {
+            self.scene_started = true;
+            let [joints, tf, markers, description, tf_static] = SCENE_TOPICS;
+            self.writer.add_topic::<JointState>(joints, Qos::for_lfgp_topic(joints))?;
+            self.writer.add_topic::<TFMessage>(tf, Qos::for_lfgp_topic(tf))?;
+            self.writer.add_topic::<MarkerArray>(markers, Qos::for_lfgp_topic(markers))?;
+            self.writer.add_topic::<StringMsg>(description, Qos::for_lfgp_topic(description))?;
+            self.writer.add_topic::<TFMessage>(tf_static, Qos::for_lfgp_topic(tf_static))?;
+            self.writer.write(description, &robot_description(), t, t)?;
+            self.writer.write(tf_static, &static_transforms(BASE_FRAME, &stamp(t)), t, t)?;
+        }
+        let model = self.scene.as_ref().expect("checked above");
+        let m = scene_messages(model, state, BASE_FRAME, &stamp(t));
+        let [joints, tf, markers, ..] = SCENE_TOPICS;
+        self.writer.write(joints, &m.joint_states, t, t)?;
+        self.writer.write(tf, &m.tf, t, t)?;
+        self.writer.write(markers, &m.markers, t, t)?;
+        Ok(())
     }
 
     fn id(&self, episode: u64, step: u32) -> StepId {
@@ -139,6 +190,7 @@ impl Sink for BagSink {
             let continues = i > 0 && transitions[i - 1].step + 1 == tr.step;
             if !continues {
                 self.observation(episode, tr.step, &tr.observation, t)?;
+                self.scene_at(tr.scene.as_deref().map(|s| &s.0), t)?;
             }
             while let Some(intention) = intentions.next_if(|x| x.step <= tr.step) {
                 let index = self.guide_tasks.iter().position(|x| *x == intention.task).unwrap_or(0);
@@ -172,6 +224,7 @@ impl Sink for BagSink {
             self.writer.write("/lfgp/task_status", &status, next_t, next_t)?;
             // The observation after the step (the next transition's observation, when it continues).
             self.observation(episode, tr.step + 1, &tr.next_observation, next_t)?;
+            self.scene_at(tr.scene.as_deref().map(|s| &s.1), next_t)?;
             self.clock_ns = next_t;
         }
         Ok(())
@@ -194,6 +247,8 @@ pub struct Collection {
     /// Set (e.g. by a SIGINT/SIGTERM handler) to stop after the current episode; the bag is
     /// finished normally.
     pub stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    /// Record the scene a viewer needs as well (joint states, tf, markers, URDF).
+    pub scene: bool,
 }
 
 /// What a collection did.
@@ -243,7 +298,8 @@ pub fn collect_with(
     let guide_tasks = lfgp_core::tasks::task_list(c.main);
     let cfg = lfgp_sim::EnvConfig { tasks: tasks.clone(), ..lfgp_sim::EnvConfig::default() };
     let mut env = PlayEnv::new(cfg, c.seed)?;
-    let mut sink = BagSink::create_with(&c.out, c.main, guide_tasks.clone(), tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
+    let sink = BagSink::create_with(&c.out, c.main, guide_tasks.clone(), tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
+    let mut sink = if c.scene { sink } else { sink.without_scene() };
     let mut guide = Guide::new(c.main, guide_tasks.clone(), c.protocol.clone(), c.seed);
     let start = std::time::Instant::now();
     {

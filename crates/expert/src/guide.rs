@@ -13,6 +13,7 @@
 //! The guide is pure: the environment and the expert come in through traits, so the same code
 //! collects in-process, through ROS topics, or with a person at the keyboard.
 
+use lfgp_sim::scene_messages::SceneState;
 use lfgp_sim::{OBS_DIM, ResetVariant, Task};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,6 +37,11 @@ pub trait Environment {
     fn announce(&mut self, intention: &IntentionEvent) -> anyhow::Result<()> {
         let _ = intention;
         Ok(())
+    }
+    /// The scene of the current step (after a reset or the last step), for a bag a viewer can
+    /// play: `None` where the environment cannot tell (by default).
+    fn scene(&self) -> Option<SceneState> {
+        None
     }
 }
 
@@ -85,6 +91,9 @@ pub struct Transition {
     pub success: Vec<bool>,
     /// Hand-crafted reward of every environment task for the step.
     pub reward: Vec<f32>,
+    /// The scene at `observation` and at `next_observation`, where the environment gives it
+    /// ([`Environment::scene`]).
+    pub scene: Option<Box<(SceneState, SceneState)>>,
 }
 
 /// An intention announcement.
@@ -303,6 +312,7 @@ impl Guide {
         let variant = self.variant();
         let env_tasks = env.tasks();
         let mut obs = env.reset(seed, variant)?;
+        let mut scene = env.scene();
         let limit = reference_episode_steps(self.main);
 
         // The pre-phase, if any: which expert, for how long, and whether its data are kept.
@@ -338,6 +348,7 @@ impl Guide {
             let outcome = env.step_labelled(action, task, &source)?;
             self.progress.steps += 1;
             let next = outcome.observation;
+            let next_scene = env.scene();
             let done = active == task && Self::success_of(&env_tasks, &outcome.success, task);
             let in_pre = step < pre_steps;
             if !in_pre || keep_pre {
@@ -351,9 +362,11 @@ impl Guide {
                     source,
                     success: outcome.success,
                     reward: outcome.reward,
+                    scene: scene.zip(next_scene.clone()).map(Box::new),
                 });
             }
             obs = next;
+            scene = next_scene;
             // Success counts only while the task's own expert acts.
             if done {
                 succeeded = true;
@@ -392,6 +405,7 @@ impl Guide {
         self.progress.episodes += 1;
         let variant = self.variant();
         let mut obs = env.reset(seed, variant)?;
+        let mut scene = env.scene();
         let mut intentions = Vec::new();
         let mut transitions = Vec::new();
         let mut index = 0;
@@ -411,6 +425,7 @@ impl Guide {
             let outcome = env.step_labelled(action, task, &expert.source())?;
             self.progress.steps += 1;
             let next = outcome.observation;
+            let next_scene = env.scene();
             transitions.push(Transition {
                 episode,
                 step,
@@ -421,9 +436,11 @@ impl Guide {
                 source: expert.source(),
                 success: outcome.success,
                 reward: outcome.reward,
+                scene: scene.zip(next_scene.clone()).map(Box::new),
             });
             self.progress.pairs[index].0 += 1;
             obs = next;
+            scene = next_scene;
         }
         if transitions.is_empty() {
             return Ok(());

@@ -11,6 +11,8 @@
 //!   vocabulary itself is `lfgp_core::tasks`);
 //! - [`PlayEnv`]: `reset(seed, variant) -> observation`, `step(action) -> (observation, status)`;
 //! - [`batch`]: N environments stepped on T threads;
+//! - [`scene_messages`]: the scene as the ROS messages a viewer needs (`lfgp_msgs` structs:
+//!   joint states, tf, markers, URDF), built from a [`scene_messages::SceneState`];
 //! - [`motion`]: scripted waypoint motions; [`trace`]: an episode's record for a picture
 //!   (`lfgp-report` draws it).
 //!
@@ -31,6 +33,7 @@ pub mod layout;
 pub mod motion;
 pub mod robot;
 pub mod scene;
+pub mod scene_messages;
 pub mod tasks;
 pub mod trace;
 pub mod world;

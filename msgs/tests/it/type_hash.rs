@@ -49,3 +49,22 @@ fn every_compiled_type_has_a_hash() {
         assert!(hash.starts_with("RIHS01_") && hash.len() == 71, "{name}: {hash}");
     }
 }
+
+#[test]
+fn service_and_event_hashes_equal_what_jazzy_rosidl_wrote() {
+    // Written by Jazzy's rosidl_generator_type_description 4.6.6 into
+    // share/lfgp_msgs/srv/ResetEnv.json (colcon build of msgs/, 24 Dec 2026); the test command
+    // rebuilds that file and compares every hash in it (nodes/lfgp/tests/it/interop_jazzy.rs).
+    let hashes = type_hash::service_rihs01("lfgp_msgs/srv/ResetEnv").unwrap();
+    assert_eq!(hashes.service, "RIHS01_0a6282f4a5f37b19b9e0c37b929aeac1454402be9b2cd7f4bbae1258a38d64fe");
+    assert_eq!(hashes.event, "RIHS01_196ec5abf39eaa0e2705767d6d4a259c1a908744e9d0122b1146a6670f08da57");
+    assert_eq!(
+        type_hash::rihs01("service_msgs/msg/ServiceEventInfo").unwrap(),
+        "RIHS01_41bcbbe07a75c9b52bc96bfd5c24d7f0fc0a08c0cb7921b3373c5732345a6f45"
+    );
+    assert_eq!(
+        type_hash::rihs01("lfgp_msgs/srv/ResetEnv_Request").unwrap(),
+        "RIHS01_fdb5dd0e5f40a4b72932bf6a6fa6fcc3a98723cb9b28029bdbf843adaf0b9d03"
+    );
+    assert!(type_hash::service_rihs01("lfgp_msgs/srv/Nothing").is_err());
+}

@@ -52,6 +52,7 @@ pub fn expert_bags(s: &RunSettings, stop: &Arc<AtomicBool>) -> Result<Vec<PathBu
         seed: s.seed.wrapping_add(1_000_003),
         max_episodes: 200 * (s.expert_pairs_per_task + s.expert_extra_final_pairs) as u64 + 2 * (main_regular + main_extra) as u64 + 1000,
         stop: stop.clone(),
+        scene: true,
     };
     log::info!(
         "collecting expert data for {} with the scripted experts ({} + {} pairs per task, {main_regular} + {main_extra} of {}) into {}",

@@ -1,5 +1,6 @@
-//! `lfgp bag info|check|play|record`: inspect and verify rosbag2 MCAP bags (and salvage a killed
-//! recording), replay them onto topics, record a running system.
+//! `lfgp bag info|check|play|record|export`: inspect and verify rosbag2 MCAP bags (and salvage a
+//! killed recording), replay them onto topics, record a running system, export an expert bag as
+//! a LeRobot dataset.
 
 use anyhow::{Context as _, Result};
 use std::path::PathBuf;
@@ -28,6 +29,19 @@ pub enum BagCommand {
     Play(crate::bag_play::PlayArgs),
     /// Record topics of a running system (--topics ... or --all) into a new bag directory.
     Record(crate::bag_record::RecordArgs),
+    /// Write an expert bag as a dataset in another format: `--format lerobot` writes a
+    /// LeRobotDataset v3 (parquet frames of observation.state, action and task; episodes,
+    /// tasks, stats and meta/info.json) that `lerobot.datasets.LeRobotDataset(repo_id, root=OUT)`
+    /// loads.
+    Export {
+        /// The dataset format.
+        #[arg(long, value_parser = ["lerobot"])]
+        format: String,
+        /// An expert bag (directory or lone .mcap file).
+        bag: PathBuf,
+        /// The dataset directory to create (must not exist).
+        out: PathBuf,
+    },
 }
 
 /// Entry point of `lfgp bag`.
@@ -35,6 +49,23 @@ pub fn run(command: BagCommand, ros_args: lfgp_runtime::RosArgs) -> Result<ExitC
     match command {
         BagCommand::Play(args) => crate::bag_play::run(args, ros_args),
         BagCommand::Record(args) => crate::bag_record::run(args, ros_args),
+        BagCommand::Export { format, bag, out } => {
+            debug_assert_eq!(format, "lerobot", "clap allows no other value");
+            let summary = lfgp_lerobot::export(&bag, &out)?;
+            if summary.skipped_commands > 0 {
+                eprintln!("left out {} commands with no recorded observation for their step (or repeated)", summary.skipped_commands);
+            }
+            eprintln!(
+                "LeRobotDataset {}: {} episodes, {} frames at 20 Hz, tasks {} → {}",
+                lfgp_lerobot::CODEBASE_VERSION,
+                summary.episodes,
+                summary.frames,
+                summary.tasks.join(", "),
+                out.display()
+            );
+            println!("export format=lerobot episodes={} frames={} tasks={}", summary.episodes, summary.frames, summary.tasks.len());
+            Ok(ExitCode::SUCCESS)
+        }
         BagCommand::Info { path } => {
             let reader = lfgp_bags::BagReader::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
             print!("{}", reader.info()?);

@@ -22,12 +22,22 @@ use std::time::Instant;
 /// The policy node's parameters.
 pub fn param_specs() -> Vec<ParamSpec> {
     vec![
-        ParamSpec::string("mode", "train", "train: stochastic actions (uniform random during exploration_steps); eval: tanh(mean)")
-            .choices(&["train", "eval"]),
+        ParamSpec::string(
+            "mode",
+            "train",
+            "train: stochastic actions (uniform random during exploration_steps); eval: tanh(mean); can be set while running, effective from the next observation",
+        )
+        .choices(&["train", "eval"])
+        .dynamic(),
         ParamSpec::string("scheduler", "wrs_hc", "intention scheduler").choices(&SchedulerKind::NAMES),
         ParamSpec::string("main_task", "stack", "main task; its task list gives the intentions").choices(&main_task_names()),
-        ParamSpec::int("exploration_steps", 0, "train mode: uniform random actions in [-1, 1]^4 for this many steps of this node")
-            .range(0.0, 9.0e15),
+        ParamSpec::int(
+            "exploration_steps",
+            0,
+            "train mode: uniform random actions in [-1, 1]^4 for this many steps of this node; can be set while running, effective from the next observation",
+        )
+        .range(0.0, 9.0e15)
+        .dynamic(),
         ParamSpec::int("hidden", 256, "hidden units of the trunk and of every head (random initial weights only)").range(1.0, 65536.0),
         ParamSpec::int("seed", 0, "seed of the initial weights, the action noise and the scheduler").range(0.0, 9.0e15),
         ParamSpec::string("checkpoint_file", "", "actor weights (safetensors) to start from instead of random ones"),
@@ -68,6 +78,8 @@ struct PolicyNode {
     noise: Noise,
     eval: bool,
     exploration_steps: u64,
+    /// `Params::changes` when `eval` and `exploration_steps` were last read.
+    params_seen: u64,
     source: String,
     current: Option<(String, u64)>,
     active: usize,
@@ -121,6 +133,7 @@ pub async fn serve(node: &mut RosNode, max_commands: Option<u64>) -> Result<Poli
         noise: Noise::from_seed(seed.wrapping_add(1)),
         eval: p.string("mode") == "eval",
         exploration_steps: p.int("exploration_steps") as u64,
+        params_seen: p.changes(),
         source,
         current: None,
         active: 0,
@@ -226,9 +239,28 @@ impl PolicyNode {
         }
     }
 
+    /// Takes up `mode` and `exploration_steps` set through the parameter services.
+    fn follow_param_changes(&mut self, node: &RosNode) {
+        let p = node.params();
+        if p.changes() == self.params_seen {
+            return;
+        }
+        self.params_seen = p.changes();
+        let (eval, exploration_steps) = (p.string("mode") == "eval", p.int("exploration_steps") as u64);
+        if (eval, exploration_steps) != (self.eval, self.exploration_steps) {
+            log::info!(
+                "now in {} mode, exploring for the first {exploration_steps} commands ({} answered so far)",
+                if eval { "eval" } else { "train" },
+                self.stats.commands
+            );
+            (self.eval, self.exploration_steps) = (eval, exploration_steps);
+        }
+    }
+
     /// The intention to announce (at a decision) and the command for `obs`, or `None` for an
     /// observation that needs no answer.
     fn answer(&mut self, obs: &Observation, node: &RosNode) -> Result<Option<(Option<Intention>, Command)>> {
+        self.follow_param_changes(node);
         if let Some(last) = &self.last
             && last.id == obs.id
         {
@@ -344,6 +376,7 @@ mod tests {
             noise: Noise::from_seed(0),
             eval: true,
             exploration_steps: 0,
+            params_seen: 0,
             source: "policy".into(),
             current: None,
             active: 2,

@@ -8,7 +8,8 @@
 //! - [`RosArgs`]: `--ros-args` with `-r` remaps (`__ns`, `__node`, topics), `-p`, `--params-file`,
 //!   `--log-level`;
 //! - [`ParamSpec`] / [`Params`]: typed parameters with defaults, descriptions and allowed values,
-//!   rejected before the node starts when wrong, and served to `ros2 param`;
+//!   rejected before the node starts when wrong, and served to `ros2 param` by
+//!   [`param_services`] (descriptions, ranges, read-only flags; changes to dynamic ones);
 //! - [`logging`]: ROS-style stderr lines and `/rosout`;
 //! - [`progress`]: a progress bar for long work on a terminal, throttled log lines elsewhere;
 //! - [`qos`]: the contract's QoS profile for every topic;
@@ -40,6 +41,7 @@ mod error;
 pub mod logging;
 pub mod names;
 mod node;
+pub mod param_services;
 pub mod params;
 pub mod progress;
 pub mod qos;

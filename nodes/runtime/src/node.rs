@@ -5,7 +5,7 @@ use crate::args::{LogLevel, RosArgs};
 use crate::clock::NodeClock;
 use crate::error::{Error, Result};
 use crate::names::NodeIdentity;
-use crate::params::{ParamSpec, ParamValue, Params};
+use crate::params::{ParamSpec, Params};
 use crate::qos;
 use lfgp_msgs::{RosMessage, RosService};
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -134,19 +134,9 @@ impl RosNode {
         specs.push(ParamSpec::bool("use_sim_time", false, "stamp with /clock (rosgraph_msgs/Clock) time instead of the system clock"));
         let params = Params::resolve(specs, &args, &identity)?;
 
-        let mut options = NodeOptions::new().enable_rosout(args.rosout_logs.unwrap_or(true));
-        for spec in params.specs() {
-            options = options.declare_parameter(&spec.name, params.get(&spec.name).to_ros());
-        }
-        let live = params.clone();
-        options = options.parameter_validator(Box::new(move |name, value| {
-            let value = ParamValue::from_ros(value).ok_or_else(|| format!("unsupported value for '{name}'"))?;
-            // Initial declarations pass through here too; they are already resolved.
-            if live.get(name) == value {
-                return Ok(());
-            }
-            live.try_set(name, value)
-        }));
+        // The parameter services are this crate's (param_services), not ros2-client's, which
+        // describe nothing and know no ranges or read-only flags.
+        let options = NodeOptions::new().enable_rosout(args.rosout_logs.unwrap_or(true)).start_parameter_services(false);
 
         let node_name = NodeName::new(&identity.namespace, &identity.name).map_err(|e| Error::Name(format!("{e:?}")))?;
         let mut node = context
@@ -161,6 +151,7 @@ impl RosNode {
         });
 
         let clock = if params.bool("use_sim_time") { NodeClock::simulated() } else { NodeClock::system() };
+        crate::param_services::serve(&mut node, context, &identity.fully_qualified_name(), params.clone(), clock.clone())?;
         let mut this = RosNode { node, identity, args, params, clock };
         if this.clock.is_simulated() {
             this.start_clock_subscription()?;

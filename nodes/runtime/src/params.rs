@@ -9,6 +9,7 @@ use crate::names::NodeIdentity;
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 
 /// A parameter value, with the ROS 2 parameter types.
@@ -265,6 +266,8 @@ pub fn help_text(specs: &[ParamSpec]) -> String {
 pub struct Params {
     specs: Arc<Vec<ParamSpec>>,
     values: Arc<RwLock<BTreeMap<String, ParamValue>>>,
+    /// Accepted run-time changes so far, so a loop can notice one without reading every value.
+    changes: Arc<AtomicU64>,
 }
 
 fn param_error(spec: &ParamSpec, value: &str, source: &str, reason: &str) -> Error {
@@ -355,7 +358,7 @@ impl Params {
                 }
             }
         }
-        Ok(Params { specs: Arc::new(specs), values: Arc::new(RwLock::new(values)) })
+        Ok(Params { specs: Arc::new(specs), values: Arc::new(RwLock::new(values)), changes: Arc::new(AtomicU64::new(0)) })
     }
 
     /// The declarations.
@@ -435,7 +438,14 @@ impl Params {
         }
         spec.check(&value)?;
         self.values.write().unwrap_or_else(|e| e.into_inner()).insert(name.to_string(), value);
+        self.changes.fetch_add(1, Ordering::Release);
         Ok(())
+    }
+
+    /// How many run-time changes were accepted so far: a loop that caches values re-reads them
+    /// when this moves.
+    pub fn changes(&self) -> u64 {
+        self.changes.load(Ordering::Acquire)
     }
 }
 

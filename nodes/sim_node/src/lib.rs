@@ -11,19 +11,18 @@
 
 use futures::StreamExt as _;
 use lfgp_core::tasks::{Task, main_task_names, task_list};
-use lfgp_msgs::builtin_interfaces::msg::{Duration as RosDuration, Time};
-use lfgp_msgs::geometry_msgs::msg::{Point, Pose, Quaternion, Transform, TransformStamped, Vector3 as RosVector3, Wrench, WrenchStamped};
+use lfgp_msgs::builtin_interfaces::msg::Time;
+use lfgp_msgs::geometry_msgs::msg::{Vector3 as RosVector3, Wrench, WrenchStamped};
 use lfgp_msgs::msg::{Command, Observation, StepId, TaskStatus as TaskStatusMsg};
 use lfgp_msgs::sensor_msgs::msg::JointState;
 use lfgp_msgs::srv::{ResetEnv, ResetEnvResponse};
-use lfgp_msgs::std_msgs::msg::{ColorRGBA, Header, String as StringMsg};
+use lfgp_msgs::std_msgs::msg::{Header, String as StringMsg};
 use lfgp_msgs::tf2_msgs::msg::TFMessage;
-use lfgp_msgs::visualization_msgs::msg::{Marker, MarkerArray};
+use lfgp_msgs::visualization_msgs::msg::MarkerArray;
 use lfgp_runtime::{DdsConfig, NodeSpec, ParamSpec, RosArgs, RosNode, qos};
-use lfgp_sim::robot::{ARM_JOINT_NAMES, FINGER_JOINT_NAMES, PANDA_URDF};
-use lfgp_sim::scene::*;
+use lfgp_sim::scene_messages::{robot_description, scene_messages, static_transforms};
 use lfgp_sim::{EnvConfig, PlayEnv, ResetVariant, StepResult};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use std::time::{Duration, Instant};
 
 /// The simulator node's parameters.
@@ -39,8 +38,16 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::string("main_task", "stack", "main task whose task list is judged on task_status").choices(&main_task_names()),
         ParamSpec::string("mode", "lockstep", "lockstep: step when the matching command arrives; realtime: step at rate_hz")
             .choices(&["lockstep", "realtime"]),
-        ParamSpec::double("rate_hz", 20.0, "control rate in realtime mode (Hz)").range(0.1, 1000.0),
-        ParamSpec::int("lockstep_repeat_ms", 100, "re-publish the pending observation this often while waiting (ms)").range(1.0, 60000.0),
+        ParamSpec::double("rate_hz", 20.0, "control rate in realtime mode (Hz); can be set while running, effective from the next step")
+            .range(0.1, 1000.0)
+            .dynamic(),
+        ParamSpec::int(
+            "lockstep_repeat_ms",
+            100,
+            "re-publish the pending observation this often while waiting (ms); can be set while running, effective from the next wait",
+        )
+        .range(1.0, 60000.0)
+        .dynamic(),
         ParamSpec::bool("auto_reset", true, "reset by itself after the last step of an episode"),
         ParamSpec::int("max_episodes", 0, "stop after this many episodes (0: run until shut down)").range(0.0, 1.0e12),
         ParamSpec::string("env_name", "", "StepId.env of this instance (default: the node's namespace)"),
@@ -109,6 +116,8 @@ struct SimNode {
     variant: ResetVariant,
     realtime: Option<Duration>,
     repeat: Duration,
+    /// `Params::changes` when `realtime` and `repeat` were last read.
+    params_seen: u64,
     auto_reset: bool,
     max_episodes: u64,
     visual_period: Duration,
@@ -125,19 +134,6 @@ struct SimNode {
 
 fn vec3(v: &Vector3<f64>) -> RosVector3 {
     RosVector3 { x: v.x, y: v.y, z: v.z }
-}
-
-fn quat(q: &UnitQuaternion<f64>) -> Quaternion {
-    let q = q.quaternion();
-    Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
-}
-
-fn transform(parent: &str, child: &str, pose: &Isometry3<f64>, stamp: &Time) -> TransformStamped {
-    TransformStamped {
-        header: Header { stamp: stamp.clone(), frame_id: parent.to_string() },
-        child_frame_id: child.to_string(),
-        transform: Transform { translation: vec3(&pose.translation.vector), rotation: quat(&pose.rotation) },
-    }
 }
 
 impl SimNode {
@@ -177,6 +173,7 @@ impl SimNode {
             variant,
             realtime,
             repeat: Duration::from_millis(p.int("lockstep_repeat_ms") as u64),
+            params_seen: p.changes(),
             auto_reset: p.bool("auto_reset"),
             max_episodes: p.int("max_episodes") as u64,
             visual_period: Duration::from_secs_f64(1.0 / p.double("visual_rate_hz")),
@@ -219,6 +216,12 @@ impl SimNode {
 
     async fn publish_all(&mut self, node: &RosNode, force_visuals: bool) {
         let stamp = self.stamp(node);
+        self.publish_all_at(stamp, force_visuals).await;
+    }
+
+    /// Publishes the pending observation, its task status and (unless throttled) the scene,
+    /// all stamped `stamp`.
+    async fn publish_all_at(&mut self, stamp: Time, force_visuals: bool) {
         if let Some(clock) = &self.publishers.clock {
             let _ = clock.async_publish(lfgp_msgs::rosgraph_msgs::msg::Clock { clock: stamp.clone() }).await;
         }
@@ -245,100 +248,22 @@ impl SimNode {
     }
 
     async fn publish_visuals(&self, stamp: &Time) {
-        let world = self.env.world();
-        let header = Header { stamp: stamp.clone(), frame_id: self.frame_id.clone() };
-        let q = world.arm_positions();
-        let fingers = world.finger_positions();
-        let mut names: Vec<String> = ARM_JOINT_NAMES.iter().map(|s| s.to_string()).collect();
-        names.extend(FINGER_JOINT_NAMES.iter().map(|s| s.to_string()));
-        let mut position = q.to_vec();
-        position.extend(fingers);
-        let mut velocity = world.arm_velocities().to_vec();
-        velocity.extend(world.finger_velocities());
-        let _ = self
-            .publishers
-            .joint_states
-            .async_publish(JointState { header: header.clone(), name: names, position, velocity, effort: Vec::new() })
-            .await;
-
-        let model = self.env.model();
-        let links = model.link_poses(&q);
-        let mut transforms: Vec<TransformStamped> =
-            links.iter().enumerate().map(|(i, pose)| transform(&self.frame_id, &format!("panda_link{}", i + 1), pose, stamp)).collect();
-        let hand = links[6] * model.link7_to_hand;
-        transforms.push(transform(&self.frame_id, "panda_hand", &hand, stamp));
-        for (k, name) in ["panda_leftfinger", "panda_rightfinger"].iter().enumerate() {
-            let pose = hand * model.fingers[k].origin * nalgebra::Translation3::from(model.fingers[k].axis * fingers[k]);
-            transforms.push(transform(&self.frame_id, name, &pose, stamp));
-        }
-        transforms.push(transform(&self.frame_id, "panda_grasptarget", &world.tcp_pose(), stamp));
-        for (index, name) in ["blue_block", "green_block"].iter().enumerate() {
-            let b = world.block(index);
-            transforms.push(transform(&self.frame_id, name, &Isometry3::from_parts(b.position.into(), b.rotation), stamp));
-        }
-        let _ = self.publishers.tf.async_publish(TFMessage { transforms }).await;
-
-        let (force, torque) = world.wrist_wrench();
+        let scene = scene_messages(self.env.model(), &self.env.scene_state(), &self.frame_id, stamp);
+        let _ = self.publishers.joint_states.async_publish(scene.joint_states).await;
+        let _ = self.publishers.tf.async_publish(scene.tf).await;
+        let (force, torque) = self.env.world().wrist_wrench();
         let wrench = WrenchStamped {
             header: Header { stamp: stamp.clone(), frame_id: "panda_link8".into() },
             wrench: Wrench { force: vec3(&force), torque: vec3(&torque) },
         };
         let _ = self.publishers.wrench.async_publish(wrench).await;
-        let _ = self.publishers.markers.async_publish(MarkerArray { markers: self.markers(&header) }).await;
-    }
-
-    fn markers(&self, header: &Header) -> Vec<Marker> {
-        let cube = |id: i32, ns: &str, centre: [f64; 3], size: [f64; 3], rotation: UnitQuaternion<f64>, rgba: [f32; 4]| Marker {
-            header: header.clone(),
-            ns: ns.to_string(),
-            id,
-            r#type: Marker::CUBE,
-            action: Marker::ADD,
-            pose: Pose { position: Point { x: centre[0], y: centre[1], z: centre[2] }, orientation: quat(&rotation) },
-            scale: RosVector3 { x: size[0], y: size[1], z: size[2] },
-            color: ColorRGBA { r: rgba[0], g: rgba[1], b: rgba[2], a: rgba[3] },
-            lifetime: RosDuration::default(),
-            ..Marker::default()
-        };
-        let [cx, cy] = TRAY_CENTRE;
-        let flat = UnitQuaternion::identity();
-        let mut markers = vec![cube(
-            0,
-            "tray",
-            [cx, cy, (TRAY_BOTTOM_Z + TRAY_FLOOR_Z) / 2.0],
-            [2.0 * TRAY_FLOOR_HALF, 2.0 * TRAY_FLOOR_HALF, TRAY_FLOOR_Z - TRAY_BOTTOM_Z],
-            flat,
-            [0.6, 0.6, 0.6, 1.0],
-        )];
-        for (i, [x, y]) in SLOT_CENTRES.iter().enumerate() {
-            markers.push(cube(
-                i as i32,
-                "slots",
-                [*x, *y, TRAY_FLOOR_Z - SLOT_DEPTH / 2.0 + 0.0005],
-                [SLOT_SIDE, SLOT_SIDE, SLOT_DEPTH],
-                flat,
-                [0.15, 0.15, 0.15, 1.0],
-            ));
-        }
-        for (i, (z, rgba)) in ZONE_CENTRES.iter().zip([[0.0, 0.0, 1.0, 0.25], [0.0, 1.0, 0.0, 0.25]]).enumerate() {
-            markers.push(cube(i as i32, "zones", [z[0], z[1], z[2] + 0.0025], [ZONE_SIDE, ZONE_SIDE, 0.005], flat, rgba));
-        }
-        for (i, rgba) in [[0.0, 0.0, 1.0, 1.0], [0.0, 0.8, 0.0, 1.0]].into_iter().enumerate() {
-            let b = self.env.world().block(i);
-            markers.push(cube(i as i32, "blocks", b.position.into(), [BLOCK_SIZE; 3], b.rotation, rgba));
-        }
-        markers
+        let _ = self.publishers.markers.async_publish(scene.markers).await;
     }
 
     async fn publish_static(&self, node: &RosNode) {
         let stamp = self.stamp(node);
-        let _ = self.publishers.robot_description.async_publish(StringMsg { data: PANDA_URDF.to_string() }).await;
-        let zones: Vec<TransformStamped> = ZONE_CENTRES
-            .iter()
-            .zip(["blue_zone", "green_zone"])
-            .map(|(c, name)| transform(&self.frame_id, name, &Isometry3::translation(c[0], c[1], c[2]), &stamp))
-            .collect();
-        let _ = self.publishers.tf_static.async_publish(TFMessage { transforms: zones }).await;
+        let _ = self.publishers.robot_description.async_publish(robot_description()).await;
+        let _ = self.publishers.tf_static.async_publish(static_transforms(&self.frame_id, &stamp)).await;
     }
 
     fn begin_episode(&mut self, seed: u64, variant: ResetVariant) {
@@ -415,6 +340,7 @@ impl SimNode {
         republish.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         republish.reset();
         loop {
+            self.follow_param_changes(node, &mut republish);
             tokio::select! {
                 _ = &mut shutdown => break,
                 request = reset_stream.next() => {
@@ -423,12 +349,14 @@ impl SimNode {
                         Ok(r) => r,
                         Err(e) => { log::warn!("bad reset request: {e:?}"); continue; }
                     };
+                    // The first observation of the episode goes out twice (in the answer and on
+                    // the topic) with one stamp, the stamp its scene carries.
+                    let stamp = self.stamp(node);
                     let response = match ResetVariant::parse(&req.variant) {
                         Ok(variant) => {
                             self.episode += 1;
                             self.begin_episode(req.seed, variant);
                             latest_command = None;
-                            let stamp = self.stamp(node);
                             ResetEnvResponse { ok: true, message: format!("episode {} reset with seed {}", self.episode, req.seed), observation: self.observation_msg(&stamp) }
                         }
                         Err(e) => ResetEnvResponse { ok: false, message: e.to_string(), observation: self.observation_msg(&self.stamp(node)) },
@@ -438,7 +366,7 @@ impl SimNode {
                         log::warn!("reset response not sent: {e:?}");
                     }
                     if ok {
-                        self.publish_all(node, true).await;
+                        self.publish_all_at(stamp, true).await;
                         republish.reset();
                     }
                 }
@@ -486,6 +414,28 @@ impl SimNode {
         }
         log::info!("sim stopping: {:?}", self.counters);
         Ok(())
+    }
+
+    /// Takes up a change of `rate_hz` or `lockstep_repeat_ms` made through the parameter
+    /// services: the loop's timer runs at the new period from the next step (realtime) or the
+    /// next wait for a command (lockstep).
+    fn follow_param_changes(&mut self, node: &RosNode, timer: &mut tokio::time::Interval) {
+        let p = node.params();
+        if p.changes() == self.params_seen {
+            return;
+        }
+        self.params_seen = p.changes();
+        let repeat = Duration::from_millis(p.int("lockstep_repeat_ms") as u64);
+        let realtime = self.realtime.map(|_| Duration::from_secs_f64(1.0 / p.double("rate_hz")));
+        if repeat == self.repeat && realtime == self.realtime {
+            return;
+        }
+        self.repeat = repeat;
+        self.realtime = realtime;
+        let period = self.realtime.unwrap_or(self.repeat);
+        log::info!("now {}: period {period:?}", if self.realtime.is_some() { "stepping" } else { "re-publishing while waiting" });
+        *timer = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
+        timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     }
 
     /// Publishes the new observation, resetting first when the episode ended and auto_reset is

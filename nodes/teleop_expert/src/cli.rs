@@ -61,6 +61,10 @@ pub struct ExpertArgs {
     /// Live: how long to wait for the environment to appear, to answer a reset or a command (s).
     #[arg(long, default_value_t = 20.0)]
     pub live_timeout_s: f64,
+    /// Record only the four contract topics (observation, command, intention, task_status), not
+    /// the scene a viewer needs (joint_states, /tf, /tf_static, robot_description, markers).
+    #[arg(long)]
+    pub no_scene: bool,
     /// How the bag is written: compression and splits.
     #[command(flatten)]
     pub bag: BagWriteArgs,
@@ -178,7 +182,7 @@ impl ExpertArgs {
         if !(self.live_timeout_s.is_finite() && self.live_timeout_s > 0.0) {
             bail!("--live-timeout-s must be a positive number, not {}", self.live_timeout_s);
         }
-        Ok(LiveOptions { timeout: Duration::from_secs_f64(self.live_timeout_s), ..LiveOptions::default() })
+        Ok(LiveOptions { timeout: Duration::from_secs_f64(self.live_timeout_s), scene: !self.no_scene, ..LiveOptions::default() })
     }
 
     /// Who demonstrates: the scripted experts.
@@ -214,8 +218,15 @@ pub fn run(args: &ExpertArgs, ros_args: RosArgs) -> Result<CollectionSummary> {
     let period = args.teleop_period()?;
     let mut demonstrator = args.demonstrator()?;
     let stop = stop_on_signals()?;
-    let collection =
-        Collection { main, protocol: args.protocol()?, out: args.out.clone(), seed: args.seed, max_episodes: args.max_episodes, stop };
+    let collection = Collection {
+        main,
+        protocol: args.protocol()?,
+        out: args.out.clone(),
+        seed: args.seed,
+        max_episodes: args.max_episodes,
+        stop,
+        scene: !args.no_scene,
+    };
     let summary = if args.teleop && args.live {
         crate::teleop::teleop_live(&collection, options, ros_args, live, &prompted, period)?
     } else if args.teleop {

@@ -12,16 +12,24 @@
 //! time, the sender's source timestamp as publish time). Episodes the guide drops (the
 //! reference protocol keeps successful ones only) are dropped from the bag too, and an
 //! intention is recorded where it was announced: at the reset (the reference protocol) or at
-//! the switch (free play).
+//! the switch (free play). With [`LiveOptions::scene`] (the default) the bag also holds the
+//! scene the environment published for a viewer: `joint_states`, `/tf` and `markers` of every
+//! kept step they were published for (matched to its observation by their stamp; `sim_node`
+//! publishes them at most `visual_rate_hz` times per second), and the latched
+//! `robot_description` and `/tf_static`.
 
 use anyhow::{Context as _, anyhow, bail};
 use lfgp_bags::{BagWriter, Qos, WriterOptions};
 use lfgp_core::Progress as _;
 use lfgp_expert::collect::{Collection, CollectionSummary, report_progress, start_progress};
 use lfgp_expert::guide::{Demonstrator, Environment, Guide, IntentionEvent, Outcome, Sink, Transition};
+use lfgp_msgs::builtin_interfaces::msg::Time;
 use lfgp_msgs::msg::{Command, Intention, Observation, StepId, TaskStatus};
+use lfgp_msgs::sensor_msgs::msg::JointState;
 use lfgp_msgs::srv::{ResetEnv, ResetEnvRequest, ResetEnvResponse};
-use lfgp_msgs::std_msgs::msg::Header;
+use lfgp_msgs::std_msgs::msg::{Header, String as StringMsg};
+use lfgp_msgs::tf2_msgs::msg::TFMessage;
+use lfgp_msgs::visualization_msgs::msg::MarkerArray;
 use lfgp_runtime::progress::Reporter;
 use lfgp_runtime::{DdsConfig, NodeSpec, RosArgs, RosNode, qos};
 use lfgp_sim::{OBS_DIM, ResetVariant, Task};
@@ -40,11 +48,13 @@ pub struct LiveOptions {
     /// environment matched our publisher is lost; a lockstep environment ignores repeats of a
     /// command it has already applied, because their `id` is no longer pending).
     pub resend: Duration,
+    /// Record the scene the environment publishes (joint states, tf, markers, URDF) too.
+    pub scene: bool,
 }
 
 impl Default for LiveOptions {
     fn default() -> Self {
-        LiveOptions { timeout: Duration::from_secs(20), resend: Duration::from_millis(500) }
+        LiveOptions { timeout: Duration::from_secs(20), resend: Duration::from_millis(500), scene: true }
     }
 }
 
@@ -59,6 +69,12 @@ pub enum WireMessage {
     Intention(Intention),
     /// Received on `task_status`.
     TaskStatus(TaskStatus),
+    /// Received on `joint_states`.
+    JointStates(JointState),
+    /// Received on `/tf`.
+    Tf(TFMessage),
+    /// Received on `markers`.
+    Markers(MarkerArray),
 }
 
 /// A message with its times (ns since the Unix epoch).
@@ -95,6 +111,34 @@ pub struct LiveTopics {
     pub task_status: String,
     /// The `reset` service.
     pub reset: String,
+    /// `joint_states`.
+    pub joint_states: String,
+    /// `/tf`.
+    pub tf: String,
+    /// `markers`.
+    pub markers: String,
+    /// `robot_description`.
+    pub robot_description: String,
+    /// `/tf_static`.
+    pub tf_static: String,
+}
+
+/// The subscriptions to the scene an environment publishes for viewers.
+struct SceneSubscriptions {
+    joint_states: ros2_client::Subscription<JointState>,
+    tf: ros2_client::Subscription<TFMessage>,
+    markers: ros2_client::Subscription<MarkerArray>,
+    robot_description: ros2_client::Subscription<StringMsg>,
+    tf_static: ros2_client::Subscription<TFMessage>,
+}
+
+/// The latched scene messages received at connection (written once at the start of the bag).
+#[derive(Clone, Debug, Default)]
+pub struct LatchedScene {
+    /// `robot_description`, if the environment publishes one.
+    pub robot_description: Option<StringMsg>,
+    /// `/tf_static`, if the environment publishes it.
+    pub tf_static: Option<TFMessage>,
 }
 
 fn now_ns() -> u64 {
@@ -113,6 +157,8 @@ pub struct LiveEnvironment {
     commands: ros2_client::Publisher<Command>,
     intentions: ros2_client::Publisher<Intention>,
     reset: ros2_client::Client<ResetEnvRequest, ResetEnvResponse>,
+    scene: Option<SceneSubscriptions>,
+    latched: LatchedScene,
     node: RosNode,
     runtime: tokio::runtime::Runtime,
     topics: LiveTopics,
@@ -133,7 +179,7 @@ impl LiveEnvironment {
     /// `guide_tasks` must be among them.
     pub fn connect(ros_args: RosArgs, guide_tasks: Vec<Task>, options: LiveOptions) -> anyhow::Result<LiveEnvironment> {
         let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-        let (node, observations, statuses, commands, intentions, reset) = runtime.block_on(async {
+        let (node, observations, statuses, commands, intentions, reset, scene) = runtime.block_on(async {
             let context = DdsConfig::from_env()?.context()?;
             let mut node = RosNode::start(&context, NodeSpec::new("teleop_expert", Vec::new()), ros_args)?;
             let observations = node.subscription::<Observation>("observation", qos::control_stream())?;
@@ -141,7 +187,17 @@ impl LiveEnvironment {
             let commands = node.publisher::<Command>("command", qos::control_stream())?;
             let intentions = node.publisher::<Intention>("intention", qos::intention())?;
             let reset = node.client::<ResetEnv>("reset")?;
-            anyhow::Ok((node, observations, statuses, commands, intentions, reset))
+            let scene = match options.scene {
+                true => Some(SceneSubscriptions {
+                    joint_states: node.subscription("joint_states", qos::joint_states())?,
+                    tf: node.subscription("/tf", qos::tf())?,
+                    markers: node.subscription("markers", qos::visualisation())?,
+                    robot_description: node.subscription("robot_description", qos::latched())?,
+                    tf_static: node.subscription("/tf_static", qos::latched())?,
+                }),
+                false => None,
+            };
+            anyhow::Ok((node, observations, statuses, commands, intentions, reset, scene))
         })?;
         let topics = LiveTopics {
             observation: node.resolve("observation")?,
@@ -149,6 +205,11 @@ impl LiveEnvironment {
             intention: node.resolve("intention")?,
             task_status: node.resolve("task_status")?,
             reset: node.resolve("reset")?,
+            joint_states: node.resolve("joint_states")?,
+            tf: node.resolve("/tf")?,
+            markers: node.resolve("markers")?,
+            robot_description: node.resolve("robot_description")?,
+            tf_static: node.resolve("/tf_static")?,
         };
         let mut env = LiveEnvironment {
             observations,
@@ -156,6 +217,8 @@ impl LiveEnvironment {
             commands,
             intentions,
             reset,
+            scene,
+            latched: LatchedScene::default(),
             node,
             runtime,
             topics,
@@ -233,8 +296,44 @@ impl LiveEnvironment {
                 limit.as_secs_f64()
             );
         }
+        if let Some(scene) = &self.scene {
+            // Latched: a publisher that has them sends them as soon as we match, within a moment.
+            let (description, tf_static) = self.runtime.block_on(async {
+                let wait = Duration::from_secs(2);
+                let description = tokio::time::timeout(wait, scene.robot_description.async_take()).await;
+                let tf_static = tokio::time::timeout(wait, scene.tf_static.async_take()).await;
+                (description, tf_static)
+            });
+            self.latched.robot_description = description.ok().and_then(|r| r.ok()).map(|(m, _)| m);
+            self.latched.tf_static = tf_static.ok().and_then(|r| r.ok()).map(|(m, _)| m);
+            if self.latched.robot_description.is_none() {
+                log::warn!("no robot_description on {}: the bag holds no robot model", self.topics.robot_description);
+            }
+        }
         log::info!("connected to environment '{}' ({} tasks judged) on {}", self.env_name, self.env_tasks.len(), self.topics.observation);
         Ok(())
+    }
+
+    /// The latched scene messages received at connection.
+    pub fn latched_scene(&self) -> &LatchedScene {
+        &self.latched
+    }
+
+    /// Whether the scene is recorded.
+    pub fn records_scene(&self) -> bool {
+        self.scene.is_some()
+    }
+
+    /// Records a scene message with the step of this episode's observation stamped `stamp`;
+    /// one that matches no observation (a step without one, or the previous episode) is dropped.
+    fn record_scene(&self, stamp: &Time, info: &ros2_client::MessageInfo, message: WireMessage) {
+        let step = self.log.borrow().entries.iter().rev().find_map(|e| match &e.message {
+            WireMessage::Observation(o) if o.header.stamp == *stamp => Some(o.id.step),
+            _ => None,
+        });
+        if let Some(step) = step {
+            self.record(step, now_ns(), source_ns(info), message);
+        }
     }
 
     fn header(&self) -> Header {
@@ -281,16 +380,28 @@ impl LiveEnvironment {
                 self.runtime.block_on(commands.async_publish(cmd.clone())).map_err(|e| anyhow!("cannot publish a command: {e:?}"))?;
             }
             let wait = deadline.min(next_resend).saturating_duration_since(now).max(Duration::from_millis(1));
-            let (observations, statuses) = (&self.observations, &self.statuses);
+            let (observations, statuses, scene) = (&self.observations, &self.statuses, &self.scene);
             let received = self.runtime.block_on(async {
                 tokio::select! {
                     o = observations.async_take() => Received::Observation(o),
                     s = statuses.async_take() => Received::Status(s),
+                    Ok((m, info)) = async { match scene { Some(s) => s.joint_states.async_take().await, None => std::future::pending().await } } => {
+                        Received::Scene(m.header.stamp.clone(), info, WireMessage::JointStates(m))
+                    }
+                    Ok((m, info)) = async { match scene { Some(s) => s.tf.async_take().await, None => std::future::pending().await } } => {
+                        let stamp = m.transforms.first().map(|t| t.header.stamp.clone()).unwrap_or_default();
+                        Received::Scene(stamp, info, WireMessage::Tf(m))
+                    }
+                    Ok((m, info)) = async { match scene { Some(s) => s.markers.async_take().await, None => std::future::pending().await } } => {
+                        let stamp = m.markers.first().map(|k| k.header.stamp.clone()).unwrap_or_default();
+                        Received::Scene(stamp, info, WireMessage::Markers(m))
+                    }
                     _ = tokio::time::sleep(wait) => Received::Nothing,
                 }
             });
             match received {
                 Received::Nothing => {}
+                Received::Scene(stamp, info, message) => self.record_scene(&stamp, &info, message),
                 Received::Observation(Err(e)) => bail!("an observation on {} did not decode: {e:?}", self.topics.observation),
                 Received::Status(Err(e)) => bail!("a task_status on {} did not decode: {e:?}", self.topics.task_status),
                 Received::Observation(Ok((obs, info))) => {
@@ -315,6 +426,8 @@ impl LiveEnvironment {
 enum Received {
     Observation(ros2_client::ReadResult<(Observation, ros2_client::MessageInfo)>),
     Status(ros2_client::ReadResult<(TaskStatus, ros2_client::MessageInfo)>),
+    /// A scene message with the stamp of the step it shows.
+    Scene(Time, ros2_client::MessageInfo, WireMessage),
     Nothing,
 }
 
@@ -424,6 +537,21 @@ impl WireSink {
         writer.add_topic::<Command>(&t.command, Qos::for_lfgp_topic("command"))?;
         writer.add_topic::<Intention>(&t.intention, Qos::for_lfgp_topic("intention"))?;
         writer.add_topic::<TaskStatus>(&t.task_status, Qos::for_lfgp_topic("task_status"))?;
+        if env.records_scene() {
+            writer.add_topic::<JointState>(&t.joint_states, Qos::for_lfgp_topic("joint_states"))?;
+            writer.add_topic::<TFMessage>(&t.tf, Qos::for_lfgp_topic("tf"))?;
+            writer.add_topic::<MarkerArray>(&t.markers, Qos::for_lfgp_topic("markers"))?;
+            let latched = env.latched_scene();
+            let now = now_ns();
+            if let Some(m) = &latched.robot_description {
+                writer.add_topic::<StringMsg>(&t.robot_description, Qos::for_lfgp_topic("robot_description"))?;
+                writer.write(&t.robot_description, m, now, now)?;
+            }
+            if let Some(m) = &latched.tf_static {
+                writer.add_topic::<TFMessage>(&t.tf_static, Qos::for_lfgp_topic("tf_static"))?;
+                writer.write(&t.tf_static, m, now, now)?;
+            }
+        }
         Ok(WireSink { writer, log: env.log(), topics: t, last_time: 0 })
     }
 
@@ -446,7 +574,9 @@ impl Sink for WireSink {
         let log = self.log.borrow();
         for entry in &log.entries {
             let keep = match &entry.message {
-                WireMessage::Observation(_) => (from..=to + 1).contains(&entry.step),
+                WireMessage::Observation(_) | WireMessage::JointStates(_) | WireMessage::Tf(_) | WireMessage::Markers(_) => {
+                    (from..=to + 1).contains(&entry.step)
+                }
                 WireMessage::Command(_) => (from..=to).contains(&entry.step),
                 WireMessage::TaskStatus(_) => (from + 1..=to + 1).contains(&entry.step),
                 WireMessage::Intention(_) => entry.step <= to,
@@ -462,6 +592,9 @@ impl Sink for WireSink {
                 WireMessage::Command(m) => self.writer.write(&self.topics.command, m, t, entry.publish_time)?,
                 WireMessage::Intention(m) => self.writer.write(&self.topics.intention, m, t, entry.publish_time)?,
                 WireMessage::TaskStatus(m) => self.writer.write(&self.topics.task_status, m, t, entry.publish_time)?,
+                WireMessage::JointStates(m) => self.writer.write(&self.topics.joint_states, m, t, entry.publish_time)?,
+                WireMessage::Tf(m) => self.writer.write(&self.topics.tf, m, t, entry.publish_time)?,
+                WireMessage::Markers(m) => self.writer.write(&self.topics.markers, m, t, entry.publish_time)?,
             }
         }
         Ok(())

@@ -6,6 +6,10 @@
 use crate::common::*;
 use lfgp_bags::BagReader;
 use lfgp_msgs::msg::{Command, Intention, Observation, TaskStatus};
+use lfgp_msgs::sensor_msgs::msg::JointState;
+use lfgp_msgs::std_msgs::msg::String as StringMsg;
+use lfgp_msgs::tf2_msgs::msg::TFMessage;
+use lfgp_msgs::visualization_msgs::msg::MarkerArray;
 use std::time::Duration;
 
 /// Every message of the bag as lfgp-bags decodes it, in the Python checker's JSON form.
@@ -19,6 +23,10 @@ fn expected_json(bag: &std::path::Path) -> serde_json::Value {
             "lfgp_msgs/msg/Command" => serde_json::to_value(m.decode::<Command>().unwrap()),
             "lfgp_msgs/msg/Intention" => serde_json::to_value(m.decode::<Intention>().unwrap()),
             "lfgp_msgs/msg/TaskStatus" => serde_json::to_value(m.decode::<TaskStatus>().unwrap()),
+            "sensor_msgs/msg/JointState" => serde_json::to_value(m.decode::<JointState>().unwrap()),
+            "tf2_msgs/msg/TFMessage" => serde_json::to_value(m.decode::<TFMessage>().unwrap()),
+            "visualization_msgs/msg/MarkerArray" => serde_json::to_value(m.decode::<MarkerArray>().unwrap()),
+            "std_msgs/msg/String" => serde_json::to_value(m.decode::<StringMsg>().unwrap()),
             other => panic!("unexpected type {other} in an expert bag"),
         }
         .unwrap();
@@ -87,6 +95,14 @@ fn python_readers_decode_every_message_of_an_expert_bag_to_the_same_values() {
     for topic in ["/lfgp/observation", "/lfgp/command", "/lfgp/intention", "/lfgp/task_status"] {
         assert!(summary["topics"][topic].as_u64().unwrap_or(0) > 0, "{topic}: {summary}");
     }
+    // The scene a viewer needs, by default: one joint_states, /tf and markers per observation.
+    let observations = summary["topics"]["/lfgp/observation"].as_u64().unwrap();
+    for topic in ["/lfgp/joint_states", "/tf", "/lfgp/markers"] {
+        assert_eq!(summary["topics"][topic].as_u64(), Some(observations), "{topic}: {summary}");
+    }
+    for topic in ["/lfgp/robot_description", "/tf_static"] {
+        assert_eq!(summary["topics"][topic].as_u64(), Some(1), "{topic}: {summary}");
+    }
     assert_eq!(summary["qos"]["/lfgp/intention"][0].as_str(), Some("RELIABLE TRANSIENT_LOCAL KEEP_LAST(10)"), "{summary}");
     // Bad flag values are refused before anything is written.
     let bad = wait_bounded(
@@ -98,11 +114,101 @@ fn python_readers_decode_every_message_of_an_expert_bag_to_the_same_values() {
     assert!(!tmp.join("bad").exists());
 }
 
+/// An in-process reach collection of `pairs` pairs a task into `out`, with `extra` flags.
+fn collect_reach(out: &std::path::Path, pairs: &str, extra: &[&str]) {
+    let mut args = vec!["expert", "--main-task", "reach", "--pairs-per-task", pairs, "--main-task-pairs", pairs, "--seed", "4"];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    let run = wait_bounded(lfgp(0, &args).spawn().unwrap(), Duration::from_secs(120), "lfgp expert");
+    assert!(run.status.success(), "{:?}", text(&run));
+}
+
+fn stamp_ns(t: &lfgp_msgs::builtin_interfaces::msg::Time) -> i64 {
+    t.sec as i64 * 1_000_000_000 + t.nanosec as i64
+}
+
+#[test]
+fn an_expert_bag_opens_in_rerun_with_the_robot_and_both_blocks_moving() {
+    let tmp = Scratch::new("expert-rerun");
+    let out = tmp.join("reach");
+    collect_reach(&out, "4", &[]);
+    let reader = BagReader::open(&out).unwrap();
+    // Every scene message carries the simulation time of an observation's step.
+    let observed: std::collections::BTreeSet<i64> = reader
+        .messages_on(&["/lfgp/observation"])
+        .unwrap()
+        .map(|m| stamp_ns(&m.unwrap().decode::<Observation>().unwrap().header.stamp))
+        .collect();
+    let mut blue = std::collections::BTreeSet::new();
+    let mut tf_count = 0;
+    for m in reader.messages_on(&["/tf"]).unwrap() {
+        let m = m.unwrap();
+        let tf = m.decode::<TFMessage>().unwrap();
+        let at = stamp_ns(&tf.transforms[0].header.stamp);
+        assert!(observed.contains(&at), "a /tf message at {at} ns matches no observation");
+        assert_eq!(m.log_time as i64, at, "logged at its step's time");
+        let b = tf.transforms.iter().find(|t| t.child_frame_id == "blue_block").unwrap();
+        blue.insert(format!("{:.4} {:.4} {:.4}", b.transform.translation.x, b.transform.translation.y, b.transform.translation.z));
+        tf_count += 1;
+    }
+    assert_eq!(tf_count, observed.len());
+    assert!(blue.len() > 3, "the blue block moves (reach, lift and move_object are in the list): {blue:?}");
+    for m in reader.messages_on(&["/lfgp/joint_states"]).unwrap() {
+        assert!(observed.contains(&stamp_ns(&m.unwrap().decode::<JointState>().unwrap().header.stamp)));
+    }
+
+    // Rerun's MCAP import turns robot_description into the Panda's geometry and /tf into frames.
+    let mcap = reader.metadata().unwrap().relative_file_paths[0].clone();
+    let rerun = python().parent().unwrap().join("rerun");
+    let rrd = tmp.join("reach.rrd");
+    let convert = std::process::Command::new(&rerun)
+        .args(["mcap", "convert", out.join(&mcap).to_str().unwrap(), "-o", rrd.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let (_, log) = text(&convert);
+    assert!(convert.status.success() && rrd.exists(), "rerun mcap convert failed:\n{log}");
+    let print = std::process::Command::new(&rerun).args(["rrd", "print", "-vvv", rrd.to_str().unwrap()]).output().unwrap();
+    let (contents, err) = text(&print);
+    assert!(print.status.success(), "rerun rrd print failed: {err}");
+    for link in ["panda_link1", "panda_link4", "panda_link7", "panda_hand", "panda_leftfinger"] {
+        assert!(
+            contents.lines().any(|l| l.contains("/panda/collision_geometries/") && l.contains(link)),
+            "no URDF geometry entity for {link}; entities:\n{log}"
+        );
+    }
+    assert!(contents.contains("Transform3D:child_frame"), "no transforms decoded from /tf");
+    for frame in ["panda_link1", "panda_link7", "panda_grasptarget", "blue_block", "green_block"] {
+        let rows = contents.matches(&format!("\"{frame}\"")).count().max(contents.matches(frame).count());
+        assert!(rows >= tf_count, "{frame}: {rows} transforms in the recording, {tf_count} /tf messages in the bag");
+    }
+
+    // --no-scene: the four contract topics only.
+    let bare = tmp.join("bare");
+    collect_reach(&bare, "4", &["--no-scene"]);
+    let topics: Vec<String> = BagReader::open(&bare)
+        .unwrap()
+        .metadata()
+        .unwrap()
+        .topics_with_message_count
+        .iter()
+        .map(|t| t.topic_metadata.name.clone())
+        .collect();
+    let mut sorted = topics.clone();
+    sorted.sort();
+    assert_eq!(sorted, ["/lfgp/command", "/lfgp/intention", "/lfgp/observation", "/lfgp/task_status"], "{topics:?}");
+}
+
 #[test]
 fn guided_play_over_dds_records_labelled_commands_and_intentions() {
     let domain = lfgp_test_support::domain();
     let tmp = Scratch::new("expert-live");
-    let sim = lfgp(domain, &["sim", "--ros-args", "-r", "__ns:=/live_1", "-p", "main_task:=reach", "--log-level", "warn"]).spawn().unwrap();
+    // The scene of every step, not at most 20 per second: the collection runs far faster.
+    let sim = lfgp(
+        domain,
+        &["sim", "--ros-args", "-r", "__ns:=/live_1", "-p", "main_task:=reach", "-p", "visual_rate_hz:=1000", "--log-level", "warn"],
+    )
+    .spawn()
+    .unwrap();
     let out = tmp.join("live");
     let run = wait_bounded(
         lfgp(
@@ -162,6 +268,23 @@ fn guided_play_over_dds_records_labelled_commands_and_intentions() {
         commands += 1;
     }
     assert!(commands > 0 && !intentions.is_empty());
+    // The scene the simulator published, matched to the kept steps by its stamps.
+    let observed: std::collections::BTreeSet<i64> = reader
+        .messages_on(&["/live_1/observation"])
+        .unwrap()
+        .map(|m| stamp_ns(&m.unwrap().decode::<Observation>().unwrap().header.stamp))
+        .collect();
+    let mut scene = 0;
+    for m in reader.messages_on(&["/tf"]).unwrap() {
+        let tf = m.unwrap().decode::<TFMessage>().unwrap();
+        assert!(observed.contains(&stamp_ns(&tf.transforms[0].header.stamp)), "a /tf of a step that was not kept");
+        scene += 1;
+    }
+    let kept = reader.messages_on(&["/live_1/observation"]).unwrap().count();
+    assert!(scene * 2 >= kept, "{scene} /tf messages for {kept} kept observations");
+    assert!(reader.messages_on(&["/live_1/joint_states"]).unwrap().count() > 0);
+    let description = reader.messages_on(&["/live_1/robot_description"]).unwrap().next().expect("the URDF").unwrap();
+    assert!(description.decode::<StringMsg>().unwrap().data.contains("<robot"));
     // The reader joins observations and commands over the wire ids: 4 regular + 1 final pair a task.
     let data = lfgp_bags::read_expert_buffers(&[&out]).unwrap();
     assert_eq!(data.tasks.keys().map(String::as_str).collect::<Vec<_>>(), {

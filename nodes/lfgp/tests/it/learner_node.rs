@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 const REACH_TASKS: [&str; 5] = ["open_gripper", "close_gripper", "reach", "lift", "move_object"];
 
 /// `-p` pairs for a tiny learner on reach.
-fn learner_args(ns: &str, actors: &str, out: &Path, extra: &[&str]) -> Vec<String> {
+pub(crate) fn learner_args(ns: &str, actors: &str, out: &Path, extra: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = ["learn", "--ros-args", "-r", &format!("__ns:={ns}")].iter().map(|s| s.to_string()).collect();
     let params = [
         "main_task:=reach".to_string(),
@@ -113,7 +113,7 @@ fn wait_stderr(child: Child, limit: Duration, what: &str) -> (bool, String) {
 }
 
 /// The `transitions` list of the learner's final stats line, e.g. `[("/a1", 360)]`, and its gaps.
-fn final_stats(log: &str) -> (Vec<(String, u64)>, u64) {
+pub(crate) fn final_stats(log: &str) -> (Vec<(String, u64)>, u64) {
     let line = log
         .lines()
         .rev()

@@ -273,6 +273,7 @@ pub fn teleop(c: &Collection, options: WriterOptions, requested: &[Task], period
     let cfg = lfgp_sim::EnvConfig { tasks: env_tasks.clone(), ..lfgp_sim::EnvConfig::default() };
     let mut env = PlayEnv::new(cfg, c.seed)?;
     let sink = BagSink::create_with(&c.out, c.main, prompted.clone(), env_tasks, c.protocol.name(), c.seed, "/lfgp", options)?;
+    let sink = if c.scene { sink } else { sink.without_scene() };
     keyboard_collection(c, prompted, &mut env, sink, BagSink::finish, period)
 }
 
