@@ -17,15 +17,16 @@ stage() { echo "== $1 (at ${SECONDS} s) =="; }
 # support) are set up in the background while Cargo builds; the tests wait for them.
 mkdir -p target
 stage "Python peers (.venv) and ROS 2 Jazzy (.venv-jazzy, colcon build of msgs/ and tf2_msgs): started in the background"
-(
-    set -e
+# Each runs in a process group of its own (setsid), so a failed build stops pip, colcon, cmake
+# and make with it, and a re-run never races a colcon build left running.
+setsid bash -c 'set -e
     if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
-    .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/interop/requirements.txt
-) > target/setup-python.log 2>&1 &
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/interop/requirements.txt' \
+    > target/setup-python.log 2>&1 &
 python_setup=$!
-bash tests/jazzy/setup.sh > target/setup-jazzy.log 2>&1 &
+setsid bash tests/jazzy/setup.sh > target/setup-jazzy.log 2>&1 &
 jazzy_setup=$!
-trap 'kill "$python_setup" "$jazzy_setup" 2>/dev/null || true' EXIT
+trap 'kill -- -"$python_setup" -"$jazzy_setup" 2>/dev/null || true' EXIT
 export LFGP_TEST_PYTHON="$PWD/.venv/bin/python"
 export LFGP_JAZZY_WS="$PWD/target/jazzy-ws"
 # Waits for a background setup; on failure prints its log and stops.
@@ -69,6 +70,8 @@ stage "waiting for the Python peers"
 await "$python_setup" target/setup-python.log "pip install -r tests/interop/requirements.txt"
 stage "waiting for ROS 2 Jazzy"
 await "$jazzy_setup" target/setup-jazzy.log "tests/jazzy/setup.sh"
+
+trap - EXIT
 
 stage "tests"
 cargo test --workspace --locked --no-fail-fast

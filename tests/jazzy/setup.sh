@@ -60,8 +60,9 @@ ament_export_dependencies(rosidl_default_runtime)
 ament_package()
 EOF
 
-inputs="$(cat tests/jazzy/requirements.txt msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
-    "$ws/src/tf2_msgs/package.xml" "$ws/src/tf2_msgs/CMakeLists.txt" "$ws/src/tf2_msgs/msg/TFMessage.msg" | sha256sum)"
+# The type support is built for this interpreter: a venv made anew on another Python rebuilds it.
+inputs="$({ "$venv/bin/python" -VV; echo "$py_include"; cat tests/jazzy/requirements.txt msgs/package.xml msgs/CMakeLists.txt msgs/msg/*.msg msgs/srv/*.srv \
+    "$ws/src/tf2_msgs/package.xml" "$ws/src/tf2_msgs/CMakeLists.txt" "$ws/src/tf2_msgs/msg/TFMessage.msg"; } | sha256sum)"
 if [ "$(cat "$ws/inputs.sha256" 2>/dev/null)" != "$inputs" ]; then
     rm -rf "$ws/build" "$ws/install" "$ws/log"
     (

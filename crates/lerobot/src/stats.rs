@@ -22,10 +22,11 @@ pub fn of_rows(values: &[f32], width: usize) -> Value {
     let per_dim = |f: &dyn Fn(&[f64]) -> f64, columns: &[Vec<f64>]| -> Vec<f64> { columns.iter().map(|c| f(c)).collect() };
     let mean = |c: &[f64]| c.iter().sum::<f64>() / c.len().max(1) as f64;
     out.insert("mean".into(), json!(per_dim(&mean, &columns)));
-    out.insert(
-        "std".into(),
-        json!(per_dim(&|c: &[f64]| (c.iter().map(|x| (x - mean(c)).powi(2)).sum::<f64>() / c.len().max(1) as f64).sqrt(), &columns)),
-    );
+    let std = |c: &[f64]| {
+        let m = mean(c);
+        (c.iter().map(|x| (x - m).powi(2)).sum::<f64>() / c.len().max(1) as f64).sqrt()
+    };
+    out.insert("std".into(), json!(per_dim(&std, &columns)));
     for c in &mut columns {
         c.sort_by(f64::total_cmp);
     }

@@ -122,6 +122,8 @@ pub struct RosNode {
     args: RosArgs,
     params: Params,
     clock: NodeClock,
+    /// Ends the parameter services' task with the node.
+    _param_services: crate::param_services::ServicesGuard,
 }
 
 impl RosNode {
@@ -151,8 +153,9 @@ impl RosNode {
         });
 
         let clock = if params.bool("use_sim_time") { NodeClock::simulated() } else { NodeClock::system() };
-        crate::param_services::serve(&mut node, context, &identity.fully_qualified_name(), params.clone(), clock.clone())?;
-        let mut this = RosNode { node, identity, args, params, clock };
+        let param_services =
+            crate::param_services::serve(&mut node, context, &identity.fully_qualified_name(), params.clone(), clock.clone())?;
+        let mut this = RosNode { node, identity, args, params, clock, _param_services: param_services };
         if this.clock.is_simulated() {
             this.start_clock_subscription()?;
         }

@@ -63,8 +63,10 @@ pub fn descriptor(spec: &ParamSpec) -> raw::ParameterDescriptor {
 }
 
 /// The names (and their prefixes) that `list_parameters` returns for `prefixes` and `depth`,
-/// as rclcpp lists them: a name matches a prefix equal to it or followed by `.`, and with a
-/// depth `d > 0` only names with fewer than `d` separators after the prefix are listed.
+/// as rclcpp lists them: a name matches a prefix equal to it or followed by `.`; with a depth
+/// `d > 0`, only names with fewer than `d` separators (counted from the end of the prefix, so
+/// the one right after it counts) are listed, and without prefixes only names with fewer than
+/// `d` separators in all.
 pub fn list(params: &Params, prefixes: &[String], depth: u64) -> rcl::ListParametersResult {
     let separators = |s: &str| s.matches('.').count() as u64;
     let mut names = Vec::new();
@@ -78,8 +80,10 @@ pub fn list(params: &Params, prefixes: &[String], depth: u64) -> rcl::ListParame
                 if name == p {
                     return true;
                 }
-                let Some(rest) = name.strip_prefix(&format!("{p}.")) else { return false };
-                depth == DEPTH_RECURSIVE || separators(rest) < depth
+                if !name.starts_with(&format!("{p}.")) {
+                    return false;
+                }
+                depth == DEPTH_RECURSIVE || separators(&name[p.len()..]) < depth
             })
         };
         if !listed {
@@ -141,9 +145,28 @@ fn server<Q: ros2_client::Message + Clone + 'static, A: ros2_client::Message + '
     .map_err(|e| Error::Dds(format!("cannot serve {fqn}/{service}: {e:?}")))
 }
 
+/// Stops the services' task when dropped (the [`crate::RosNode`] holds it).
+#[derive(Debug)]
+pub(crate) struct ServicesGuard(Option<tokio::sync::oneshot::Sender<()>>);
+
+impl Drop for ServicesGuard {
+    fn drop(&mut self) {
+        if let Some(stop) = self.0.take() {
+            let _ = stop.send(());
+        }
+    }
+}
+
 /// Creates the six services under the node's fully qualified name and answers them on the
-/// current tokio runtime until the node goes away.
-pub(crate) fn serve(node: &mut Node, context: &ros2_client::Context, fqn: &str, params: Params, clock: crate::NodeClock) -> Result<()> {
+/// current tokio runtime until the returned guard is dropped.
+pub(crate) fn serve(
+    node: &mut Node,
+    context: &ros2_client::Context,
+    fqn: &str,
+    params: Params,
+    clock: crate::NodeClock,
+) -> Result<ServicesGuard> {
+    let (stop_tx, mut stop) = tokio::sync::oneshot::channel::<()>();
     let servers = Servers {
         list: server(node, fqn, "list_parameters", "ListParameters")?,
         get: server(node, fqn, "get_parameters", "GetParameters")?,
@@ -190,6 +213,7 @@ pub(crate) fn serve(node: &mut Node, context: &ros2_client::Context, fqn: &str, 
         };
         loop {
             let sent = tokio::select! {
+                _ = &mut stop => break,
                 Some(Ok((id, req))) = list.next() => {
                     let result = list_result(&params, &req);
                     s.list.async_send_response(id, rcl::ListParametersResponse { result }).await.map_err(|e| format!("{e:?}"))
@@ -223,12 +247,7 @@ pub(crate) fn serve(node: &mut Node, context: &ros2_client::Context, fqn: &str, 
                 }
                 Some(Ok((id, req))) = set_atomically.next() => {
                     let checked: std::result::Result<Vec<_>, String> = req.parameter.iter().map(|p| check_change(&params, p)).collect();
-                    let result = checked.and_then(|changes| {
-                        for (name, value) in &changes {
-                            params.try_set(name, value.clone())?;
-                        }
-                        Ok(changes)
-                    });
+                    let result = checked.and_then(|changes| params.try_set_all(&changes).map(|()| changes));
                     let result = match result {
                         Ok(changes) => { publish_changes(changes); Ok(()) }
                         Err(reason) => Err(reason),
@@ -253,7 +272,7 @@ pub(crate) fn serve(node: &mut Node, context: &ros2_client::Context, fqn: &str, 
             }
         }
     });
-    Ok(())
+    Ok(ServicesGuard(Some(stop_tx)))
 }
 
 fn list_result(params: &Params, req: &rcl::ListParametersRequest) -> rcl::ListParametersResult {

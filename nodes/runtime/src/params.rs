@@ -268,6 +268,8 @@ pub struct Params {
     values: Arc<RwLock<BTreeMap<String, ParamValue>>>,
     /// Accepted run-time changes so far, so a loop can notice one without reading every value.
     changes: Arc<AtomicU64>,
+    /// Woken at every accepted change.
+    changed: Arc<tokio::sync::Notify>,
 }
 
 fn param_error(spec: &ParamSpec, value: &str, source: &str, reason: &str) -> Error {
@@ -358,7 +360,12 @@ impl Params {
                 }
             }
         }
-        Ok(Params { specs: Arc::new(specs), values: Arc::new(RwLock::new(values)), changes: Arc::new(AtomicU64::new(0)) })
+        Ok(Params {
+            specs: Arc::new(specs),
+            values: Arc::new(RwLock::new(values)),
+            changes: Arc::new(AtomicU64::new(0)),
+            changed: Arc::new(tokio::sync::Notify::new()),
+        })
     }
 
     /// The declarations.
@@ -439,7 +446,34 @@ impl Params {
         spec.check(&value)?;
         self.values.write().unwrap_or_else(|e| e.into_inner()).insert(name.to_string(), value);
         self.changes.fetch_add(1, Ordering::Release);
+        self.changed.notify_waiters();
         Ok(())
+    }
+
+    /// Validates every change and, only if all pass, applies them under one lock (one change for
+    /// [`Params::changes`]), so a reader never sees half of them.
+    pub fn try_set_all(&self, changes: &[(String, ParamValue)]) -> std::result::Result<(), String> {
+        for (name, value) in changes {
+            let spec = self.specs.iter().find(|s| &s.name == name).ok_or_else(|| format!("no parameter '{name}'"))?;
+            if spec.read_only {
+                return Err(format!("parameter '{name}' is read-only while the node runs; restart the node to change it"));
+            }
+            spec.check(value)?;
+        }
+        let mut values = self.values.write().unwrap_or_else(|e| e.into_inner());
+        for (name, value) in changes {
+            values.insert(name.clone(), value.clone());
+        }
+        drop(values);
+        self.changes.fetch_add(1, Ordering::Release);
+        self.changed.notify_waiters();
+        Ok(())
+    }
+
+    /// Resolves at the next accepted run-time change, so a loop waiting on something else takes
+    /// a change up at once (check [`Params::changes`] too, for one made before the wait).
+    pub async fn changed(&self) {
+        self.changed.notified().await
     }
 
     /// How many run-time changes were accepted so far: a loop that caches values re-reads them

@@ -67,6 +67,13 @@ async fn parameters_are_listed_described_and_set_as_declared() {
     let top: rcl::ListParametersResponse =
         call(&mut caller, "list_parameters", "ListParameters", rcl::ListParametersRequest { prefixes: vec![], depth: 1 }).await;
     assert!(!top.result.names.contains(&"filter.cutoff_hz".to_string()), "{:?}", top.result.names);
+    // rclcpp counts the separator right after a prefix: depth 1 under `filter` lists nothing below it.
+    for (depth, listed) in [(1, false), (2, true), (0, true)] {
+        let under: rcl::ListParametersResponse =
+            call(&mut caller, "list_parameters", "ListParameters", rcl::ListParametersRequest { prefixes: vec!["filter".into()], depth })
+                .await;
+        assert_eq!(under.result.names.contains(&"filter.cutoff_hz".to_string()), listed, "depth {depth}: {:?}", under.result.names);
+    }
 
     let got: rcl::GetParametersResponse =
         call(&mut caller, "get_parameters", "GetParameters", rcl::GetParametersRequest { names: vec!["seed".into(), "nothing".into()] })

@@ -343,6 +343,7 @@ impl SimNode {
             self.follow_param_changes(node, &mut republish);
             tokio::select! {
                 _ = &mut shutdown => break,
+                _ = node.params().changed() => {}
                 request = reset_stream.next() => {
                     let Some(request) = request else { break };
                     let (request_id, req) = match request {

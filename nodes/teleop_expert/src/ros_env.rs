@@ -159,6 +159,10 @@ pub struct LiveEnvironment {
     reset: ros2_client::Client<ResetEnvRequest, ResetEnvResponse>,
     scene: Option<SceneSubscriptions>,
     latched: LatchedScene,
+    /// The participant that publishes the environment's task_status (found at connection).
+    env_participant: Option<[u8; 12]>,
+    /// The success of every environment task after the last step (empty after a reset).
+    last_success: Vec<bool>,
     node: RosNode,
     runtime: tokio::runtime::Runtime,
     topics: LiveTopics,
@@ -219,6 +223,8 @@ impl LiveEnvironment {
             reset,
             scene,
             latched: LatchedScene::default(),
+            env_participant: None,
+            last_success: Vec::new(),
             node,
             runtime,
             topics,
@@ -261,7 +267,10 @@ impl LiveEnvironment {
         let statuses = &self.statuses;
         let status = self.runtime.block_on(async { tokio::time::timeout(limit, statuses.async_take()).await });
         let status = match status {
-            Ok(Ok((status, _))) => status,
+            Ok(Ok((status, info))) => {
+                self.env_participant = Some(participant(&info));
+                status
+            }
             Ok(Err(e)) => bail!("a task_status did not decode: {e:?}"),
             Err(_) => bail!(
                 "no environment answered: no task_status on {} within {:.0} s (start sim_node in the same namespace and ROS_DOMAIN_ID; guided play needs task_status to judge success)",
@@ -298,14 +307,28 @@ impl LiveEnvironment {
         }
         if let Some(scene) = &self.scene {
             // Latched: a publisher that has them sends them as soon as we match, within a moment.
+            // /tf_static is shared by every environment of the graph: only the one we judge counts.
+            let ours = self.env_participant;
             let (description, tf_static) = self.runtime.block_on(async {
-                let wait = Duration::from_secs(2);
-                let description = tokio::time::timeout(wait, scene.robot_description.async_take()).await;
-                let tf_static = tokio::time::timeout(wait, scene.tf_static.async_take()).await;
+                let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+                let mut description = None;
+                while let Ok(Ok((m, info))) = tokio::time::timeout_at(deadline, scene.robot_description.async_take()).await {
+                    if Some(participant(&info)) == ours {
+                        description = Some(m);
+                        break;
+                    }
+                }
+                let mut tf_static = None;
+                while let Ok(Ok((m, info))) = tokio::time::timeout_at(deadline, scene.tf_static.async_take()).await {
+                    if Some(participant(&info)) == ours {
+                        tf_static = Some(m);
+                        break;
+                    }
+                }
                 (description, tf_static)
             });
-            self.latched.robot_description = description.ok().and_then(|r| r.ok()).map(|(m, _)| m);
-            self.latched.tf_static = tf_static.ok().and_then(|r| r.ok()).map(|(m, _)| m);
+            self.latched.robot_description = description;
+            self.latched.tf_static = tf_static;
             if self.latched.robot_description.is_none() {
                 log::warn!("no robot_description on {}: the bag holds no robot model", self.topics.robot_description);
             }
@@ -324,15 +347,42 @@ impl LiveEnvironment {
         self.scene.is_some()
     }
 
-    /// Records a scene message with the step of this episode's observation stamped `stamp`;
-    /// one that matches no observation (a step without one, or the previous episode) is dropped.
-    fn record_scene(&self, stamp: &Time, info: &ros2_client::MessageInfo, message: WireMessage) {
+    /// Records a scene message of our environment (the participant that publishes its
+    /// task_status: `/tf` is shared by every environment of the graph) with the step of this
+    /// episode's observation stamped `stamp`; one that matches no observation (a step without
+    /// one, or the previous episode) is dropped. Returns whether it was a recorded `/tf`.
+    fn record_scene(&self, stamp: &Time, info: &ros2_client::MessageInfo, message: WireMessage) -> bool {
+        if Some(participant(info)) != self.env_participant {
+            return false;
+        }
         let step = self.log.borrow().entries.iter().rev().find_map(|e| match &e.message {
             WireMessage::Observation(o) if o.header.stamp == *stamp => Some(o.id.step),
             _ => None,
         });
-        if let Some(step) = step {
-            self.record(step, now_ns(), source_ns(info), message);
+        let Some(step) = step else { return false };
+        let tf = matches!(message, WireMessage::Tf(_));
+        self.record(step, now_ns(), source_ns(info), message);
+        tf
+    }
+
+    /// After an episode's last step (its intention succeeded, or the environment truncated
+    /// it), waits up to `limit` for the scene of that step, which the environment publishes
+    /// after the observation the step waited for: the guide writes the episode before the next
+    /// step would have taken it up.
+    fn await_scene(&mut self, stamp: &Time, limit: Duration) {
+        let Some(scene) = &self.scene else { return };
+        let deadline = tokio::time::Instant::now() + limit;
+        loop {
+            let next = self.runtime.block_on(async { tokio::time::timeout_at(deadline, next_scene(scene)).await });
+            match next {
+                Err(_) => return,
+                Ok(None) => {}
+                Ok(Some((at, info, message))) => {
+                    if self.record_scene(&at, &info, message) && at == *stamp {
+                        return;
+                    }
+                }
+            }
         }
     }
 
@@ -385,23 +435,17 @@ impl LiveEnvironment {
                 tokio::select! {
                     o = observations.async_take() => Received::Observation(o),
                     s = statuses.async_take() => Received::Status(s),
-                    Ok((m, info)) = async { match scene { Some(s) => s.joint_states.async_take().await, None => std::future::pending().await } } => {
-                        Received::Scene(m.header.stamp.clone(), info, WireMessage::JointStates(m))
-                    }
-                    Ok((m, info)) = async { match scene { Some(s) => s.tf.async_take().await, None => std::future::pending().await } } => {
-                        let stamp = m.transforms.first().map(|t| t.header.stamp.clone()).unwrap_or_default();
-                        Received::Scene(stamp, info, WireMessage::Tf(m))
-                    }
-                    Ok((m, info)) = async { match scene { Some(s) => s.markers.async_take().await, None => std::future::pending().await } } => {
-                        let stamp = m.markers.first().map(|k| k.header.stamp.clone()).unwrap_or_default();
-                        Received::Scene(stamp, info, WireMessage::Markers(m))
+                    Some((stamp, info, m)) = async { match scene { Some(s) => next_scene(s).await, None => std::future::pending().await } } => {
+                        Received::Scene(stamp, info, m)
                     }
                     _ = tokio::time::sleep(wait) => Received::Nothing,
                 }
             });
             match received {
                 Received::Nothing => {}
-                Received::Scene(stamp, info, message) => self.record_scene(&stamp, &info, message),
+                Received::Scene(stamp, info, message) => {
+                    self.record_scene(&stamp, &info, message);
+                }
                 Received::Observation(Err(e)) => bail!("an observation on {} did not decode: {e:?}", self.topics.observation),
                 Received::Status(Err(e)) => bail!("a task_status on {} did not decode: {e:?}", self.topics.task_status),
                 Received::Observation(Ok((obs, info))) => {
@@ -422,6 +466,28 @@ impl LiveEnvironment {
     }
 }
 
+/// The DDS participant (GUID prefix) of a message's publisher.
+fn participant(info: &ros2_client::MessageInfo) -> [u8; 12] {
+    let gid = info.publisher_gid();
+    std::array::from_fn(|i| gid.as_bytes()[i])
+}
+
+/// The next scene message with the stamp of the step it shows; `None` for one that does not
+/// decode or holds nothing to show (an empty `/tf` or marker array has no stamp of its own).
+async fn next_scene(scene: &SceneSubscriptions) -> Option<(Time, ros2_client::MessageInfo, WireMessage)> {
+    tokio::select! {
+        r = scene.joint_states.async_take() => r.ok().map(|(m, info)| (m.header.stamp.clone(), info, WireMessage::JointStates(m))),
+        r = scene.tf.async_take() => r.ok().and_then(|(m, info)| {
+            let stamp = m.transforms.first()?.header.stamp.clone();
+            Some((stamp, info, WireMessage::Tf(m)))
+        }),
+        r = scene.markers.async_take() => r.ok().and_then(|(m, info)| {
+            let stamp = m.markers.first()?.header.stamp.clone();
+            Some((stamp, info, WireMessage::Markers(m)))
+        }),
+    }
+}
+
 /// What one wait on the two subscriptions gave.
 enum Received {
     Observation(ros2_client::ReadResult<(Observation, ros2_client::MessageInfo)>),
@@ -434,6 +500,7 @@ enum Received {
 impl Environment for LiveEnvironment {
     fn reset(&mut self, seed: u64, variant: ResetVariant) -> anyhow::Result<[f32; OBS_DIM]> {
         self.log.borrow_mut().entries.clear();
+        self.last_success.clear();
         let limit = self.options.timeout;
         let reset = &self.reset;
         let request = ResetEnvRequest { seed, variant: variant.name().to_string() };
@@ -484,6 +551,13 @@ impl Environment for LiveEnvironment {
             }
             None => (Vec::new(), Vec::new()),
         };
+        // The reference protocol ends an episode when its intention first succeeds.
+        let succeeded = |success: &[bool]| self.env_tasks.iter().zip(success).any(|(t, s)| *s && Some(*t) == self.announced);
+        let ends = obs.truncated || (succeeded(&success) && !succeeded(&self.last_success));
+        self.last_success = success.clone();
+        if ends {
+            self.await_scene(&obs.header.stamp, Duration::from_millis(100));
+        }
         let state = obs.state;
         self.pending = Some(obs);
         Ok(Outcome { observation: state, success, reward })

@@ -37,17 +37,7 @@ fn value(line: &str, key: &str) -> f64 {
 /// the four contract topics only (`--no-scene`), the ones a recorder of the contract takes.
 fn collect_reach_bag(out: &Path, pairs: u32, seed: u32) {
     let (pairs, seed) = (pairs.to_string(), seed.to_string());
-    let made = wait_bounded(
-        lfgp(
-            0,
-            &["expert", "--main-task", "reach", "--pairs-per-task", &pairs, "--seed", &seed, "--no-scene", "--out", out.to_str().unwrap()],
-        )
-        .spawn()
-        .unwrap(),
-        Duration::from_secs(120),
-        "lfgp expert",
-    );
-    assert!(made.status.success(), "{:?}", text(&made));
+    collect_expert_bag(out, &["--main-task", "reach", "--pairs-per-task", &pairs, "--seed", &seed, "--no-scene"]);
 }
 
 #[test]

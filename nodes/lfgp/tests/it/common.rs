@@ -33,6 +33,16 @@ pub fn python() -> PathBuf {
     path
 }
 
+/// Collects an in-process expert bag into `out`: `lfgp expert` with `args` (main task, sizes,
+/// seed, flags), failing the test with its output unless it succeeds.
+pub fn collect_expert_bag(out: &Path, args: &[&str]) {
+    let mut all = vec!["expert"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    let run = wait_bounded(lfgp(0, &all).spawn().unwrap(), Duration::from_secs(120), "lfgp expert");
+    assert!(run.status.success(), "{:?}", text(&run));
+}
+
 /// Applies the loopback-only DDS environment of one test.
 pub fn dds_env(cmd: &mut Command, domain: u16) -> &mut Command {
     cmd.env("ROS_DOMAIN_ID", domain.to_string())

@@ -116,11 +116,9 @@ fn python_readers_decode_every_message_of_an_expert_bag_to_the_same_values() {
 
 /// An in-process reach collection of `pairs` pairs a task into `out`, with `extra` flags.
 fn collect_reach(out: &std::path::Path, pairs: &str, extra: &[&str]) {
-    let mut args = vec!["expert", "--main-task", "reach", "--pairs-per-task", pairs, "--main-task-pairs", pairs, "--seed", "4"];
+    let mut args = vec!["--main-task", "reach", "--pairs-per-task", pairs, "--main-task-pairs", pairs, "--seed", "4"];
     args.extend_from_slice(extra);
-    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
-    let run = wait_bounded(lfgp(0, &args).spawn().unwrap(), Duration::from_secs(120), "lfgp expert");
-    assert!(run.status.success(), "{:?}", text(&run));
+    collect_expert_bag(out, &args);
 }
 
 fn stamp_ns(t: &lfgp_msgs::builtin_interfaces::msg::Time) -> i64 {

@@ -93,7 +93,15 @@ fn namespace_remap_params_file_and_overrides_take_effect_on_the_wire() {
     let (pout, perr) = text(&peer_out);
     assert!(peer_out.status.success(), "Cyclone side found problems:\n{pout}\n{perr}\necho node:\n{eout}\n{eerr}");
     assert_eq!(peer_result(&pout)["commands"], 20, "{pout}");
-    assert!(eerr.contains("SIGTERM received") && eerr.contains("answered 20 observations"), "clean shutdown expected:\n{eerr}");
+    // The peer sends an observation again when its answer is 200 ms late, and the echo answers
+    // every copy: on a loaded machine it answers more than the 20 distinct ones.
+    let answered: u64 = eerr
+        .split("answered ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no answer count in the echo's log:\n{eerr}"));
+    assert!(eerr.contains("SIGTERM received") && answered >= 20, "clean shutdown expected:\n{eerr}");
 }
 
 #[test]

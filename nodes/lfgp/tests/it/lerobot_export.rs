@@ -11,29 +11,7 @@ use std::time::Duration;
 /// Collects a small reach bag and exports it; returns the expected (episodes, frames).
 fn exported(tmp: &Scratch) -> (std::path::PathBuf, u64, u64) {
     let bag = tmp.join("reach");
-    let run = wait_bounded(
-        lfgp(
-            0,
-            &[
-                "expert",
-                "--main-task",
-                "reach",
-                "--pairs-per-task",
-                "6",
-                "--main-task-pairs",
-                "6",
-                "--seed",
-                "2",
-                "--out",
-                bag.to_str().unwrap(),
-            ],
-        )
-        .spawn()
-        .unwrap(),
-        Duration::from_secs(120),
-        "lfgp expert",
-    );
-    assert!(run.status.success(), "{:?}", text(&run));
+    collect_expert_bag(&bag, &["--main-task", "reach", "--pairs-per-task", "6", "--main-task-pairs", "6", "--seed", "2"]);
     let mut episodes = std::collections::BTreeSet::new();
     let mut frames = 0;
     for m in BagReader::open(&bag).unwrap().messages_on(&["/lfgp/command"]).unwrap() {
