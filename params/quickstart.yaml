@@ -1,8 +1,8 @@
 # The quick start (the README's main command): on a 2-core CPU, in one process.
 # Collects scripted demonstrations of reach's task list, trains a reduced LfGP (small networks,
 # short warm-up, faster policy learning rate, normalised observations, a slower discriminator,
-# clipped rewards, gamma 0.95) and multitask BC on the same bag, evaluates both every 20k env
-# steps (BC: updates) and at the end, and writes
+# clipped rewards, gamma 0.95), DAC with the same settings, and multitask BC on the same bag,
+# evaluates each every 10k env steps (BC: updates) and at the end, and writes
 # runs/quickstart/<method>/{eval.csv,learning_curves.png,eval_table.md} and
 # runs/quickstart/comparison.png. Why each reduction: README, "The quick start: what it reaches".
 /**:
@@ -11,7 +11,7 @@
 launch:
   ros__parameters:
     mode: in_process
-    methods: [lfgp, multitask_bc]   # run one after the other, same expert bag
+    methods: [lfgp, dac, multitask_bc]   # one after the other, same expert bag; DAC reads the main task's single-task share
 /**/learner:
   ros__parameters:
     method: lfgp
@@ -39,7 +39,7 @@ launch:
     gamma: 0.95                # short horizon: reach needs about 20 steps, and Q stays in tens
     normalize_obs: true        # expert mean and spread: positions of a few cm become visible
     initial_alpha: 0.01
-    eval_every_steps: 20000    # every 10k cost three more evaluations (about 30 s) and changes no result
+    eval_every_steps: 10000    # BC: every 10k updates, so it is a curve too (two points)
     eval_episodes: 50          # the reference's 50: with 20, actors of about 0.75 scored 0.45-0.90
     eval_episode_steps: 90
     eval_threads: 2

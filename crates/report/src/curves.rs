@@ -109,6 +109,8 @@ pub fn plot_learning_curves(rows: &[EvalRow], main_task: Option<Task>, path: &Pa
         m.dedup();
         m
     };
+    // BC methods are evaluated at their updates (no environment steps), as the paper plots them.
+    let x_label = if methods.iter().any(|m| m.ends_with("bc")) { "environment steps (BC: updates)" } else { "environment steps" };
     let title = match main_task {
         Some(task) => format!("{} · main task {task} · success rate per task", methods.join(", ")),
         None => format!("{} · success rate per task", methods.join(", ")),
@@ -122,7 +124,7 @@ pub fn plot_learning_curves(rows: &[EvalRow], main_task: Option<Task>, path: &Pa
             .x_label_area_size(50)
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..max_steps * 1.03, 0.0..1.02)?;
-        draw_rate_mesh(&mut chart, "environment steps", 15)?;
+        draw_rate_mesh(&mut chart, x_label, 15)?;
         for (i, curve) in curves.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
             let width = if curve.main { 4 } else { 2 };

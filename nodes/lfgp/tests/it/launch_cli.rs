@@ -33,7 +33,7 @@ const TINY: [&str; 24] = [
 ];
 
 #[test]
-fn the_quickstart_file_runs_both_methods_in_process() {
+fn the_quickstart_file_runs_its_three_methods_in_process() {
     let scratch = Scratch::new("launch-in-process");
     let out = scratch.join("run");
     let file = workspace().join("params/quickstart.yaml");
@@ -44,11 +44,12 @@ fn the_quickstart_file_runs_both_methods_in_process() {
     let (stdout, stderr) = text(&output);
     assert!(output.status.success(), "{stdout}\n{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
-    assert!(last.starts_with("launch main_task=reach lfgp=") && last.contains(" multitask_bc="), "{last}");
-    for method in ["lfgp", "multitask_bc"] {
+    assert!(last.starts_with("launch main_task=reach lfgp=") && last.contains(" dac=") && last.contains(" multitask_bc="), "{last}");
+    for (method, tasks) in [("lfgp", 5), ("dac", 1), ("multitask_bc", 5)] {
         let csv = std::fs::read_to_string(out.join(method).join("eval.csv")).unwrap();
-        // Two evaluations (200 and 400) × 5 tasks, plus the header.
-        assert_eq!(csv.lines().count(), 11, "{method}: {csv}");
+        // Two evaluations (200 and 400) of every task the method learns (DAC: the main task),
+        // plus the header.
+        assert_eq!(csv.lines().count(), 1 + 2 * tasks, "{method}: {csv}");
         for f in ["learning_curves.png", "eval_table.md", "actor.safetensors"] {
             assert!(out.join(method).join(f).is_file(), "{method}/{f} is missing");
         }
@@ -116,7 +117,7 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
         let dir = out.join(format!("seed_{seed}"));
         // The quick start's LfGP acts with the wrs scheduler: its runs are labelled as
         // params/<task>_lfgp_wrs.yaml's would be.
-        for (method, label) in [("lfgp", "lfgp_wrs"), ("multitask_bc", "multitask_bc")] {
+        for (method, label) in [("lfgp", "lfgp_wrs"), ("dac", "dac"), ("multitask_bc", "multitask_bc")] {
             let info: serde_json::Value =
                 serde_json::from_str(&std::fs::read_to_string(dir.join(method).join("run.json")).unwrap()).unwrap();
             assert_eq!((info["seed"].as_u64(), info["method"].as_str()), (Some(seed), Some(label)));
@@ -130,8 +131,13 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
     let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], "main_task,method,seed,env_steps,updates,success_rate");
-    assert_eq!(lines.len(), 1 + 4, "{summary}");
-    assert!(lines[1].starts_with("reach,lfgp_wrs,1,400,") && lines[3].starts_with("reach,multitask_bc,1,"), "{summary}");
+    assert_eq!(lines.len(), 1 + 6, "three methods × two seeds: {summary}");
+    assert!(
+        lines[1].starts_with("reach,dac,1,400,")
+            && lines[3].starts_with("reach,lfgp_wrs,1,400,")
+            && lines[5].starts_with("reach,multitask_bc,1,"),
+        "{summary}"
+    );
     assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("| reach | lfgp_wrs | 1, 2 | "));
     assert!(out.join("figure4.png").is_file());
     // The report command alone, on the same directory, into another.
@@ -139,7 +145,7 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
     let output = lfgp(0, &["report", &out.display().to_string(), "--out", &again.display().to_string()]).output().unwrap();
     assert!(output.status.success(), "{}", text(&output).1);
     assert_eq!(std::fs::read_to_string(again.join("summary.csv")).unwrap(), summary);
-    assert!(text(&output).0.lines().last().unwrap().starts_with("report runs=4 "));
+    assert!(text(&output).0.lines().last().unwrap().starts_with("report runs=6 "));
     // A directory without runs is an error that says what a run directory holds.
     let empty = scratch.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
