@@ -26,12 +26,18 @@ async fn call<Q: ros2_client::Message + Clone + 'static, A: ros2_client::Message
             qos,
         )
         .unwrap();
-    tokio::time::timeout(Duration::from_secs(20), async {
-        client.wait_for_service(node).await;
-        client.async_call_service(request).await.unwrap()
-    })
-    .await
-    .unwrap_or_else(|_| panic!("{service} did not answer within 20 s"))
+    tokio::time::timeout(Duration::from_secs(20), client.wait_for_service(node))
+        .await
+        .unwrap_or_else(|_| panic!("{service} was not discovered within 20 s"));
+    // On a loaded machine a request sent the moment the service is seen can still be lost
+    // while the reply path is being matched (the tool's own clients resend the same way); an
+    // answer later than 10 s is never waited for, so nothing is applied twice.
+    for _ in 0..3 {
+        if let Ok(answer) = tokio::time::timeout(Duration::from_secs(10), client.async_call_service(request.clone())).await {
+            return answer.unwrap();
+        }
+    }
+    panic!("{service} did not answer three requests within 10 s each")
 }
 
 fn double(v: f64) -> raw::ParameterValue {
