@@ -268,7 +268,7 @@ pub struct Params {
     values: Arc<RwLock<BTreeMap<String, ParamValue>>>,
     /// Accepted run-time changes so far, so a loop can notice one without reading every value.
     changes: Arc<AtomicU64>,
-    /// Woken at every accepted change.
+    /// Woken at every accepted change (one permit is kept when nobody waits).
     changed: Arc<tokio::sync::Notify>,
 }
 
@@ -446,7 +446,7 @@ impl Params {
         spec.check(&value)?;
         self.values.write().unwrap_or_else(|e| e.into_inner()).insert(name.to_string(), value);
         self.changes.fetch_add(1, Ordering::Release);
-        self.changed.notify_waiters();
+        self.changed.notify_one();
         Ok(())
     }
 
@@ -466,12 +466,14 @@ impl Params {
         }
         drop(values);
         self.changes.fetch_add(1, Ordering::Release);
-        self.changed.notify_waiters();
+        self.changed.notify_one();
         Ok(())
     }
 
-    /// Resolves at the next accepted run-time change, so a loop waiting on something else takes
-    /// a change up at once (check [`Params::changes`] too, for one made before the wait).
+    /// Resolves at the next accepted run-time change, so the node's loop, waiting on something
+    /// else, takes a change up at once. One waiter is meant: a change made while it is not
+    /// waiting (between its check of [`Params::changes`] and its next wait) is kept for that wait,
+    /// which then resolves at once instead of missing it.
     pub async fn changed(&self) {
         self.changed.notified().await
     }
@@ -592,6 +594,21 @@ mod tests {
         assert!(p.try_set("gain", ParamValue::Double(3.0)).is_err());
         assert!(p.try_set("gain", ParamValue::Int(1)).is_err());
         assert!(p.try_set("fixed", ParamValue::Int(2)).unwrap_err().contains("read-only"));
+        assert_eq!(p.changes(), 1, "refused changes do not count");
+
+        // All or nothing: one refused value leaves every value as it was.
+        let both = [("gain".to_string(), ParamValue::Double(0.5)), ("fixed".to_string(), ParamValue::Int(2))];
+        assert!(p.try_set_all(&both).is_err());
+        assert_eq!((p.double("gain"), p.int("fixed"), p.changes()), (1.5, 1, 1));
+        assert!(p.try_set_all(&both[..1]).is_ok());
+        assert_eq!((p.double("gain"), p.changes()), (0.5, 2));
+
+        // A change made while the loop is not waiting wakes its next wait at once.
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_time().build().unwrap();
+        runtime.block_on(async {
+            p.try_set("gain", ParamValue::Double(0.7)).unwrap();
+            tokio::time::timeout(std::time::Duration::from_secs(1), p.changed()).await.expect("the change before the wait was missed");
+        });
     }
 
     /// A YAML value in a form that depends on nothing but its meaning.
