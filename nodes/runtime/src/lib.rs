@@ -51,5 +51,5 @@ pub use clock::NodeClock;
 pub use entry::{node_main, node_main_with_options};
 pub use error::{Error, Result};
 pub use names::NodeIdentity;
-pub use node::{DdsConfig, DiscoveryRange, MAX_DOMAIN_ID, NodeSpec, RosNode, init_from_env_args, shutdown_signal};
+pub use node::{DdsConfig, DiscoveryRange, MAX_DOMAIN_ID, NodeSpec, RosNode, init_from_env_args, shutdown_signal, wait_for_service};
 pub use params::{ParamSpec, ParamValue, Params, help_text};

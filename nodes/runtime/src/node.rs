@@ -277,6 +277,31 @@ pub fn init_from_env_args() -> Result<(Vec<String>, RosArgs)> {
     Ok((app, ros))
 }
 
+/// Waits until `client`'s service has a server matched both ways, for at most `limit`; false if
+/// none appeared. ros2-client's own `wait_for_service` re-checks only when a graph event reaches
+/// it through a channel of eight that drops events when full, so on a busy graph (a node with
+/// parameter services declares a dozen entities at once) it can miss the match and wait forever.
+/// Each short wait here starts by reading the current match state, so a dropped event costs at
+/// most one slice.
+pub async fn wait_for_service<Q, A>(client: &ros2_client::Client<Q, A>, node: &ros2_client::Node, limit: std::time::Duration) -> bool
+where
+    Q: ros2_client::Message + 'static,
+    A: ros2_client::Message + 'static,
+{
+    const SLICE: std::time::Duration = std::time::Duration::from_millis(200);
+    let deadline = tokio::time::Instant::now() + limit;
+    loop {
+        let now = tokio::time::Instant::now();
+        if now >= deadline {
+            return false;
+        }
+        let slice = SLICE.min(deadline - now);
+        if tokio::time::timeout(slice, client.wait_for_service(node)).await.is_ok() {
+            return true;
+        }
+    }
+}
+
 /// Resolves when the process receives SIGINT or SIGTERM, so nodes can finish cleanly.
 pub async fn shutdown_signal() {
     use tokio::signal::unix::{SignalKind, signal};

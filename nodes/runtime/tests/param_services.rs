@@ -26,9 +26,7 @@ async fn call<Q: ros2_client::Message + Clone + 'static, A: ros2_client::Message
             qos,
         )
         .unwrap();
-    tokio::time::timeout(Duration::from_secs(20), client.wait_for_service(node))
-        .await
-        .unwrap_or_else(|_| panic!("{service} was not discovered within 20 s"));
+    assert!(lfgp_runtime::wait_for_service(&client, node, Duration::from_secs(20)).await, "{service} was not discovered within 20 s");
     // On a loaded machine a request sent the moment the service is seen can still be lost
     // while the reply path is being matched (the tool's own clients resend the same way); an
     // answer later than 10 s is never waited for, so nothing is applied twice.

@@ -297,8 +297,8 @@ impl LiveEnvironment {
         }
         // The reset service must be there too; a lockstep environment waits for a client anyway.
         let (reset, node) = (&self.reset, &self.node.node);
-        let found = self.runtime.block_on(async { tokio::time::timeout(limit, reset.wait_for_service(node)).await });
-        if found.is_err() {
+        let found = self.runtime.block_on(lfgp_runtime::wait_for_service(reset, node, limit));
+        if !found {
             bail!(
                 "the environment publishes task_status but serves no reset service on {} within {:.0} s",
                 self.topics.reset,
