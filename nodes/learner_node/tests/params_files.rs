@@ -222,3 +222,55 @@ fn one_collection_gives_every_method_its_share() {
         assert_eq!(read.task(i).len(), 6 + 2, "{task}");
     }
 }
+
+/// The laptop-scale family: one file per method of Stack, every setting that two methods share
+/// the same in both (LfGP and DAC all but the method and scheduler, the two BC methods all of
+/// theirs, BC's learning rate the online policy's), the paper's data protocol, and a budget that
+/// fits the family's two hours a run.
+#[test]
+fn laptop_files_share_every_setting_their_methods_share() {
+    let laptop = |method: &str| {
+        let file = params_dir().join("laptop").join(format!("stack_{method}.yaml"));
+        assert!(file.is_file(), "{} is missing", file.display());
+        let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
+        assert_eq!((s.main.name(), s.method.name()), ("stack", method), "{}", file.display());
+        assert_eq!((s.expert_pairs_per_task, s.expert_extra_final_pairs), (800, 200), "{}", file.display());
+        assert_eq!(s.expert_noise, lfgp_expert::DEFAULT_NOISE, "{}", file.display());
+        assert_eq!((s.eval_episodes, s.eval_episode_steps, s.threads), (50, 360, 1), "{}", file.display());
+        s
+    };
+    let (lfgp, dac, mbc, bc, early) = (laptop("lfgp"), laptop("dac"), laptop("multitask_bc"), laptop("bc"), laptop("bc_early_stop"));
+    assert_eq!((lfgp.scheduler.name(), dac.scheduler.name()), ("wrs_hc", "fixed"));
+    let online = |s: &RunSettings| {
+        let o = &s.online;
+        format!(
+            "{:?}",
+            (
+                &o.learner,
+                o.sizes.hidden,
+                o.sizes.disc_hidden,
+                o.batch_size,
+                o.buffer_warmup,
+                o.updates_per_step,
+                o.replay_capacity,
+                o.final_proportion,
+                o.uniform_expert_sampling,
+                o.expert_rate,
+                o.normalize_obs,
+                (s.exploration_steps, s.total_env_steps, s.episode_steps, s.eval_every),
+            )
+        )
+    };
+    assert_eq!(online(&lfgp), online(&dac), "LfGP and DAC differ in more than the method");
+    assert!(lfgp.total_env_steps <= 1_000_000 && lfgp.online.replay_capacity as u64 >= lfgp.total_env_steps);
+    assert_eq!(lfgp.online.learner.sac.gamma, 0.99, "Stack keeps the paper's horizon");
+    assert_eq!(format!("{:?}", mbc.bc), format!("{:?}", bc.bc), "the BC methods differ in more than the method");
+    assert_eq!(format!("{:?}", early.bc), format!("{:?}", bc.bc), "the BC methods differ in more than the method");
+    assert_eq!(early.bc_patience, 100);
+    assert_eq!((mbc.online.sizes.hidden, mbc.online.normalize_obs), (lfgp.online.sizes.hidden, lfgp.online.normalize_obs));
+    assert_eq!(mbc.bc.lr, lfgp.online.learner.sac.policy_optimizer.lr, "BC learns at the online methods' policy rate");
+    assert_eq!(lfgp_learner_node::experts::expert_shares(&dac), vec![(4_800, 1_200)]);
+    assert_eq!(lfgp_learner_node::experts::expert_shares(&bc), vec![(4_800, 1_200)]);
+    assert_eq!(lfgp_learner_node::experts::expert_shares(&early), vec![(4_800, 1_200)]);
+    assert_eq!(lfgp_learner_node::experts::expert_shares(&mbc), vec![(800, 200); 6]);
+}

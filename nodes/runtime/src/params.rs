@@ -633,8 +633,9 @@ mod tests {
     #[test]
     fn shipped_params_files_keep_their_meaning() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let mut files: Vec<_> = std::fs::read_dir(root.join("params"))
-            .unwrap()
+        let mut files: Vec<_> = ["params", "params/laptop"]
+            .iter()
+            .flat_map(|dir| std::fs::read_dir(root.join(dir)).unwrap())
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
             .collect();
@@ -644,7 +645,7 @@ mod tests {
             for name in ["learner", "sim", "policy", "launch"] {
                 let node = NodeIdentity { namespace: "/actor_1".into(), name: name.into() };
                 for (param, value, specific) in read_params_file(file, &node).unwrap() {
-                    let file = file.file_name().unwrap().to_string_lossy();
+                    let file = file.strip_prefix(root.join("params")).unwrap().display();
                     text += &format!("{file} {name} {param} = {}{}\n", canonical(&value), if specific { " (named)" } else { "" });
                 }
             }
