@@ -28,17 +28,19 @@ launch:
     policy_lr: 3.0e-4          # paper 1e-5: at 1e-5 the quick start learned too slowly for its budget
     critic_lr: 3.0e-4
     alpha_lr: 3.0e-4
-    disc_lr: 3.0e-5            # paper 3e-4: the quick start's slower discriminator (rewards stay informative)
+    disc_lr: 3.0e-6            # paper 3e-4: tuning trials 1-2 (3e-5) saw the discriminator win within 100k updates
+                               # (BCE 0.01) and every head collapse; at 3e-6 its BCE stays near 0.15-0.2
     reward_clip: 0.0           # none, as the paper: at the quick start's 3, trial 1 saw every reward at the clip
                                # (discriminator BCE 0.01 by 200k) and no head learn; unclipped the logits keep
                                # ranking states by how far they are from the demonstrations
     weight_decay: 1.0e-2
     tau: 5.0e-3                # paper 1e-4: the quick start's faster target for a shorter run
-    gamma: 0.99                # the paper's (Stack is a long-horizon task)
+    gamma: 0.95                # paper 0.99: with 90-step episodes (tuning trial 4); Q stays in tens, not hundreds
     initial_alpha: 0.01
     gp_lambda: 10.0
     normalize_obs: true        # not in the paper: the quick start's expert-statistics normalisation
-    episode_steps: 360
+    episode_steps: 90          # paper 360: more resets, more starts near the blocks (the quick start's finding;
+                               # tuning trial 4); evaluation episodes stay 360 steps
     eval_every_steps: 100000
     eval_episodes: 50
     eval_episode_steps: 360

@@ -263,7 +263,9 @@ fn laptop_files_share_every_setting_their_methods_share() {
     };
     assert_eq!(online(&lfgp), online(&dac), "LfGP and DAC differ in more than the method");
     assert!(lfgp.total_env_steps <= 1_000_000 && lfgp.online.replay_capacity as u64 >= lfgp.total_env_steps);
-    assert_eq!(lfgp.online.learner.sac.gamma, 0.99, "Stack keeps the paper's horizon");
+    // The settings the tuning trials chose (docs/experiments/laptop-stack.md), for both.
+    assert_eq!((lfgp.online.learner.sac.gamma, lfgp.episode_steps, lfgp.online.learner.reward_clip), (0.95, 90, 0.0));
+    assert_eq!(lfgp.online.learner.disc_optimizer.lr, 3e-6);
     assert_eq!(format!("{:?}", mbc.bc), format!("{:?}", bc.bc), "the BC methods differ in more than the method");
     assert_eq!(format!("{:?}", early.bc), format!("{:?}", bc.bc), "the BC methods differ in more than the method");
     assert_eq!(early.bc_patience, 100);

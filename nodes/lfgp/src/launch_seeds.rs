@@ -79,7 +79,13 @@ pub fn run_seeds(file: &Path, mode: &str, base: &RunSettings, seeds: &[u64], par
             let dir = seed_dir(&base.out_dir, seed);
             std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
             let log = dir.join("launch.log");
-            let out = std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+            // Appended to: a seed run again over its directory resumes from its checkpoint, and
+            // the log of the part before stays.
+            let out = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log)
+                .with_context(|| format!("cannot open {}", log.display()))?;
             let child = Command::new(&exe)
                 .arg("launch")
                 .arg(file)

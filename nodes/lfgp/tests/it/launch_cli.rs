@@ -151,4 +151,14 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
     std::fs::create_dir_all(&empty).unwrap();
     let output = lfgp(0, &["report", &empty.display().to_string()]).output().unwrap();
     assert!(!output.status.success() && text(&output).1.contains("run.json"), "{}", text(&output).1);
+    // A seed run again over its directory (it resumes from its checkpoints) adds to its log.
+    let log = |seed: u64| std::fs::read_to_string(out.join(format!("seed_{seed}/launch.log"))).unwrap();
+    let before = log(2);
+    let seeds = args.iter().position(|a| a == "1,2").unwrap();
+    args[seeds] = "2".into();
+    let child = lfgp(0, &args.iter().map(String::as_str).collect::<Vec<_>>()).spawn().unwrap();
+    let output = wait_bounded(child, Duration::from_secs(600), "lfgp launch --seeds 2, again");
+    assert!(output.status.success(), "{}", text(&output).1);
+    let after = log(2);
+    assert!(after.starts_with(&before) && after.matches("launch main_task=reach").count() == 2, "{after}");
 }
