@@ -1,6 +1,6 @@
 # Laptop-scale Stack, DAC (single task, the task list's total of Stack's expert pairs).
-# The comparison sized for a 2-core machine (one run in about 1.5 h,
-# two runs at a time). Departures from the paper, each with its reason, are the comments below
+# The comparison sized for a 2-core machine (one run in about 1.5 h by the tuning runs' rates,
+# two runs at a time; no full run timed yet). Departures from the paper, each with its reason, are the comments below
 # and the table in docs/experiments/laptop-stack.md. Every method of this family shares the
 # settings two of them share (LfGP and DAC: all but the method; the BC methods: all of theirs).
 # Run: lfgp launch params/laptop/stack_dac.yaml            (the final seeds 1, 2, 3, two at a time)
@@ -20,7 +20,7 @@ launch:
     disc_hidden: 64
     batch_size: 64             # paper 256
     threads: 1                 # at 64 units one thread is as fast as two: two runs at a time
-    total_env_steps: 1000000   # paper 2M: about 1.5 h at one update per step, two runs at a time
+    total_env_steps: 1000000   # paper 2M: LfGP ran 150-230 env steps/s beside other runs in tuning: 1.2-2 h
     buffer_warmup: 10000       # paper 25k, about halved with the budget
     exploration_steps: 25000   # paper 50k, halved with the budget
     updates_per_step: 1.0
@@ -29,7 +29,7 @@ launch:
     critic_lr: 3.0e-4
     alpha_lr: 3.0e-4
     disc_lr: 3.0e-6            # paper 3e-4: tuning trials 1-2 (3e-5) saw the discriminator win within 100k updates
-                               # (BCE 0.01) and every head collapse; at 3e-6 its BCE stays near 0.15-0.2
+                               # (BCE 0.01) and every head collapse; at 3e-6 its BCE stayed at 0.12-0.24
     reward_clip: 0.0           # none, as the paper: at the quick start's 3, trial 1 saw every reward at the clip
                                # (discriminator BCE 0.01 by 200k) and no head learn; unclipped the logits keep
                                # ranking states by how far they are from the demonstrations
