@@ -1,6 +1,6 @@
 # Laptop-scale Stack, BC (Stack alone, the task list's total of its expert pairs).
-# The comparison sized for a 2-core machine (one run in about 1.5 h by the tuning runs' rates,
-# two runs at a time; no full run timed yet). Departures from the paper, each with its reason, are the comments below
+# The comparison sized for a 2-core machine (one run in at most 1.5 h, two runs at a time:
+# LfGP took 72-89 min, DAC 36-48 min, the BC methods 2-8 min in the final runs). Departures from the paper, each with its reason, are the comments below
 # and the table in docs/experiments/laptop-stack.md. Every method of this family shares the
 # settings two of them share (LfGP and DAC: all but the method; the BC methods: all of theirs).
 # Run: lfgp launch params/laptop/stack_bc.yaml            (the final seeds 1, 2, 3, two at a time)
