@@ -294,6 +294,7 @@ mod tests {
                 success_rate: 0.4,
                 mean_return: 1.0,
                 mean_success_step: None,
+                latched_rates: vec![],
                 episodes: vec![],
             }],
         };

@@ -85,6 +85,7 @@ impl Recorder {
             seed: s.seed.wrapping_add(1),
             tasks: None,
             threads: s.eval_threads.max(1),
+            full_episodes: false,
         };
         let info = serde_json::to_string_pretty(&RunInfo::of(s))? + "\n";
         std::fs::write(s.out_dir.join(RUN_JSON), info).with_context(|| format!("cannot write {}", s.out_dir.join(RUN_JSON).display()))?;

@@ -23,6 +23,8 @@ pub const CURVES_FILE: &str = "learning_curves.png";
 pub const BARS_FILE: &str = "eval_bars.png";
 /// The per-task table of this evaluation.
 pub const TABLE_FILE: &str = "eval_table.md";
+/// With `--full-episodes`: which tasks' successes each head brings about.
+pub const CROSS_FILE: &str = "cross_tasks.md";
 
 /// Options of `lfgp eval`.
 #[derive(Debug, clap::Args)]
@@ -57,6 +59,11 @@ pub struct EvalArgs {
     /// Episode length limit (control steps); an episode ends earlier at success.
     #[arg(long, default_value_t = evaluation::DEFAULT_EPISODE_STEPS)]
     episode_steps: u32,
+    /// Run every episode to the limit, past its task's success, and table which of the task
+    /// list's successes each head brings about (cross_tasks.md with --out); the success rates,
+    /// returns and steps to success stay those of the protocol.
+    #[arg(long)]
+    full_episodes: bool,
     /// Seed of the evaluation episodes.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -197,6 +204,7 @@ pub fn run(args: EvalArgs) -> Result<ExitCode> {
         seed: args.seed,
         tasks,
         threads,
+        full_episodes: args.full_episodes,
     };
     let plan = cfg.plan(loaded.actor.tasks())?;
     let env_steps = args.env_steps.unwrap_or(loaded.env_steps);
@@ -231,6 +239,11 @@ pub fn run(args: EvalArgs) -> Result<ExitCode> {
     let seconds = started.elapsed().as_secs_f64();
     let table = result.table();
     eprint!("{table}");
+    let cross = args.full_episodes.then(|| {
+        let cross = result.cross_table();
+        eprint!("\nSuccesses latched by the end of each head's episodes (full episodes of {} steps):\n{cross}", cfg.episode_steps);
+        cross
+    });
     if let (Some(dir), Some(mut log)) = (&args.out, log) {
         log.append(&result.rows(env_steps, updates, &method))?;
         std::fs::write(dir.join(TABLE_FILE), format!("# {method} on {main} after {env_steps} env steps, {updates} updates\n\n{table}"))
@@ -238,6 +251,17 @@ pub fn run(args: EvalArgs) -> Result<ExitCode> {
         lfgp_report::plot_learning_curves(log.rows(), Some(main), &dir.join(CURVES_FILE))?;
         lfgp_report::plot_evaluation_bars(&result, &format!("{method} · {main} · {env_steps} env steps"), &dir.join(BARS_FILE))?;
         eprintln!("appended {} rows to {}; wrote {TABLE_FILE}, {CURVES_FILE}, {BARS_FILE}", result.tasks.len(), log.path().display());
+        if let Some(cross) = cross {
+            let text = format!(
+                "# {method} on {main} after {env_steps} env steps: successes latched by the end of each head's episodes\n\n\
+                 Each row: the head acting alone for {} episodes of {} steps, run on past its own task's success; \
+                 each cell: the fraction of those episodes in which the column's success had latched. \
+                 The head's own task (bold) is its success rate.\n\n{cross}",
+                cfg.episodes_per_task, cfg.episode_steps
+            );
+            std::fs::write(dir.join(CROSS_FILE), text).with_context(|| format!("cannot write {}", dir.join(CROSS_FILE).display()))?;
+            eprintln!("wrote {CROSS_FILE}");
+        }
     }
     println!("{}", summary_line(&result, &method, env_steps, updates, seconds));
     Ok(ExitCode::SUCCESS)

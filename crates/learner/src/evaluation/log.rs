@@ -211,9 +211,18 @@ mod tests {
                     success_rate: 0.34,
                     mean_return: 123.456789,
                     mean_success_step: Some(201.5),
+                    latched_rates: vec![],
                     episodes: vec![],
                 },
-                TaskEval { task: Task::Reach, head: 4, success_rate: 0.0, mean_return: -0.1, mean_success_step: None, episodes: vec![] },
+                TaskEval {
+                    task: Task::Reach,
+                    head: 4,
+                    success_rate: 0.0,
+                    mean_return: -0.1,
+                    mean_success_step: None,
+                    latched_rates: vec![],
+                    episodes: vec![],
+                },
             ],
         };
         let mut rows = result.rows(100_000, 90_000, "lfgp");

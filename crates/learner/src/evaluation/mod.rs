@@ -115,6 +115,11 @@ pub struct EvalConfig {
     pub tasks: Option<Vec<Task>>,
     /// Worker threads, each with its own simulator; the results do not depend on it.
     pub threads: usize,
+    /// Run every episode to [`episode_steps`](Self::episode_steps) instead of ending it at the
+    /// evaluated task's success, to see which other tasks' successes the acting head brings
+    /// about ([`EvalResult::cross_table`]). The evaluated task's success, step of success and
+    /// return (summed up to the success) are the same either way.
+    pub full_episodes: bool,
 }
 
 impl EvalConfig {
@@ -128,6 +133,7 @@ impl EvalConfig {
             seed: 0,
             tasks: None,
             threads: 1,
+            full_episodes: false,
         }
     }
 
@@ -233,7 +239,7 @@ fn splitmix64(x: u64) -> u64 {
 }
 
 /// What happened in one evaluation episode.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeOutcome {
     /// The reset seed.
     pub seed: u64,
@@ -243,6 +249,10 @@ pub struct EpisodeOutcome {
     pub steps: u32,
     /// Sum of the task's dense reward over those steps.
     pub dense_return: f64,
+    /// Per task of the environment's task list (the main task's), whether its success had
+    /// latched when the episode ended (at the evaluated task's success, or at the last step with
+    /// [`EvalConfig::full_episodes`]).
+    pub latched: Vec<bool>,
 }
 
 /// The evaluation of one task.
@@ -258,6 +268,9 @@ pub struct TaskEval {
     pub mean_return: f64,
     /// Mean step of success over the successful episodes; `None` without any.
     pub mean_success_step: Option<f64>,
+    /// Per task of the environment's task list, the fraction of these episodes in which that
+    /// task's success had latched when the episode ended.
+    pub latched_rates: Vec<f64>,
     /// Every episode, in episode order.
     pub episodes: Vec<EpisodeOutcome>,
 }
@@ -266,12 +279,15 @@ impl TaskEval {
     fn from_episodes(task: Task, head: usize, episodes: Vec<EpisodeOutcome>) -> TaskEval {
         let n = episodes.len().max(1) as f64;
         let successes: Vec<f64> = episodes.iter().filter(|e| e.success).map(|e| f64::from(e.steps)).collect();
+        let env_tasks = episodes.first().map_or(0, |e| e.latched.len());
+        let latched_rates = (0..env_tasks).map(|i| episodes.iter().filter(|e| e.latched[i]).count() as f64 / n).collect();
         TaskEval {
             task,
             head,
             success_rate: successes.len() as f64 / n,
             mean_return: episodes.iter().map(|e| e.dense_return).sum::<f64>() / n,
             mean_success_step: (!successes.is_empty()).then(|| successes.iter().sum::<f64>() / successes.len() as f64),
+            latched_rates,
             episodes,
         }
     }
@@ -327,6 +343,31 @@ impl EvalResult {
             let name = if t.task == self.main_task { format!("**{}** (main)", t.task) } else { t.task.to_string() };
             let steps = t.mean_success_step.map_or_else(|| "–".to_string(), |s| format!("{s:.1}"));
             out += &format!("| {name} | {:.3} | {:.2} | {steps} | {} |\n", t.success_rate, t.mean_return, t.episodes.len());
+        }
+        out
+    }
+
+    /// What each acting head brings about (markdown): a row per evaluated task, a column per
+    /// task of the environment's list, each cell the fraction of that head's episodes in which
+    /// the column's success had latched by the episode's end. Read with
+    /// [`EvalConfig::full_episodes`]: otherwise an episode ends at its own task's success, and a
+    /// later success of another task is never seen.
+    pub fn cross_table(&self) -> String {
+        let env_tasks = task_list(self.main_task);
+        let mut out = String::from("| acting head |");
+        for t in &env_tasks {
+            out += &format!(" {t} |");
+        }
+        out += "\n|---|";
+        out += &"---:|".repeat(env_tasks.len());
+        out += "\n";
+        for t in &self.tasks {
+            out += &format!("| {} |", t.task);
+            for (i, rate) in t.latched_rates.iter().enumerate() {
+                // The head's own task in bold: its success rate, the diagonal.
+                out += &if env_tasks[i] == t.task { format!(" **{rate:.2}** |") } else { format!(" {rate:.2} |") };
+            }
+            out += "\n";
         }
         out
     }

@@ -46,11 +46,12 @@ pub fn evaluate(actor: &PolicyActor, cfg: &EvalConfig, progress: &(dyn Fn(EvalPr
             let planned = plan[item / episodes];
             let episode = (item % episodes) as u32;
             let seed = episode_seed(cfg.seed, planned.env_index, episode);
-            match run_episode(&mut env, actor, planned, variant, cfg.episode_steps, seed) {
+            match run_episode(&mut env, actor, planned, variant, cfg.episode_steps, cfg.full_episodes, seed) {
                 Ok(outcome) => {
+                    let success = outcome.success;
                     outcomes.lock().expect("no worker panics holding the lock")[item] = Some(outcome);
                     let done = done.fetch_add(1, Ordering::Relaxed) + 1;
-                    progress(EvalProgress { done, total: total as u64, task: planned.task, success: outcome.success });
+                    progress(EvalProgress { done, total: total as u64, task: planned.task, success });
                 }
                 Err(message) => {
                     failed.store(true, Ordering::Relaxed);
@@ -94,27 +95,37 @@ pub fn evaluate(actor: &PolicyActor, cfg: &EvalConfig, progress: &(dyn Fn(EvalPr
     })
 }
 
-/// One episode: reset with `seed`, act with `planned.head` until the task's success or `steps`.
+/// One episode: reset with `seed`, act with `planned.head` until the task's success (unless
+/// `full`) or `steps`. The return stops counting at the success either way.
 fn run_episode(
     env: &mut PlayEnv,
     actor: &PolicyActor,
     planned: PlannedTask,
     variant: ResetVariant,
     steps: u32,
+    full: bool,
     seed: u64,
 ) -> Result<EpisodeOutcome, String> {
     let mut observation = env.reset(seed, variant);
     let mut dense_return = 0.0;
+    let mut success_step = None;
+    let mut latched = vec![false; env.config().tasks.len()];
     for _ in 0..steps {
         let action = actor.mean_action(&observation, planned.head).map_err(|e| format!("the actor cannot act: {e:#}"))?;
         let result = env.step(action).map_err(|e| e.to_string())?;
-        dense_return += f64::from(result.status.reward[planned.env_index]);
+        if success_step.is_none() {
+            dense_return += f64::from(result.status.reward[planned.env_index]);
+        }
         observation = result.observation;
-        if result.status.success[planned.env_index] {
-            return Ok(EpisodeOutcome { seed, success: true, steps: result.step, dense_return });
+        latched.clone_from(&result.status.success);
+        if success_step.is_none() && result.status.success[planned.env_index] {
+            success_step = Some(result.step);
+            if !full {
+                break;
+            }
         }
     }
-    Ok(EpisodeOutcome { seed, success: false, steps, dense_return })
+    Ok(EpisodeOutcome { seed, success: success_step.is_some(), steps: success_step.unwrap_or(steps), dense_return, latched })
 }
 
 #[cfg(test)]
@@ -195,6 +206,38 @@ mod tests {
         // The same reset seeds in both evaluations.
         let seeds = |r: &EvalResult| r.tasks[0].episodes.iter().map(|e| e.seed).collect::<Vec<_>>();
         assert_eq!(seeds(&result), seeds(&closed));
+    }
+
+    #[test]
+    fn full_episodes_keep_the_protocol_figures_and_show_the_other_tasks() {
+        // Down and open: some reach episodes succeed before the gripper's opening has been held
+        // long enough for open_gripper, and end there; run on to the limit, more of them latch
+        // open_gripper after their reach success.
+        let opening = constant_actor(6, [0.0, 0.0, -1.0, -1.0]);
+        let cfg = small(Task::Stack, Some(vec![Task::Reach, Task::CloseGripper]), 4, 80);
+        let short = evaluate(&opening, &cfg, &quiet).unwrap();
+        let full_cfg = EvalConfig { full_episodes: true, ..cfg };
+        let full = evaluate(&opening, &full_cfg, &quiet).unwrap();
+        assert_eq!(full, evaluate(&opening, &EvalConfig { threads: 2, ..full_cfg }, &quiet).unwrap());
+        let (open, reach) = (0, 4);
+        for (s, f) in short.tasks.iter().zip(&full.tasks) {
+            assert_eq!((s.success_rate, s.mean_return, s.mean_success_step), (f.success_rate, f.mean_return, f.mean_success_step));
+            for (se, fe) in s.episodes.iter().zip(&f.episodes) {
+                assert_eq!((se.seed, se.success, se.steps, se.dense_return), (fe.seed, fe.success, fe.steps, fe.dense_return));
+                // Latched successes stay latched: a longer episode only adds to them.
+                assert!(se.latched.iter().zip(&fe.latched).all(|(s, f)| !s || *f), "{se:?} {fe:?}");
+                assert_eq!(fe.latched[f.head], fe.success);
+                assert_eq!(fe.latched.len(), 6);
+            }
+        }
+        assert_eq!(short.tasks[0].success_rate, 0.25, "{short:?}");
+        assert_eq!((short.tasks[0].latched_rates[open], full.tasks[0].latched_rates[open]), (0.5, 0.75));
+        assert_eq!(full.tasks[0].latched_rates[reach], 0.25);
+        assert_eq!(full.tasks[1].latched_rates, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let table = full.cross_table();
+        assert_eq!(table.lines().next(), Some("| acting head | open_gripper | close_gripper | stack | lift | reach | move_object |"));
+        assert_eq!(table.lines().nth(2), Some("| reach | 0.75 | 0.00 | 0.00 | 0.00 | **0.25** | 0.00 |"), "{table}");
+        assert_eq!(table.lines().nth(3), Some("| close_gripper | 1.00 | **0.00** | 0.00 | 0.00 | 0.00 | 0.00 |"), "{table}");
     }
 
     #[test]

@@ -76,6 +76,19 @@ fn actor_file_is_evaluated_and_logged() {
     assert_png(&out_dir.join("learning_curves.png"));
     assert_png(&out_dir.join("eval_bars.png"));
     assert!(std::fs::read_to_string(out_dir.join("eval_table.md")).unwrap().contains("| move_object |"));
+    assert!(!out_dir.join("cross_tasks.md").exists());
+
+    // Full episodes: the same protocol figures, and the table of what each head brings about.
+    let full = lfgp_eval(&[&[actor, "--full-episodes", "--env-steps", "300000"][..], &common].concat());
+    let line3 = last_line(&full);
+    for task in ["open_gripper", "close_gripper", "stack", "lift", "reach", "move_object"] {
+        let key = format!("rate_{task}");
+        assert_eq!(value(&line3, &key), value(&line, &key), "{line3}");
+    }
+    let cross = std::fs::read_to_string(out_dir.join("cross_tasks.md")).unwrap();
+    assert!(cross.contains("| acting head | open_gripper | close_gripper | stack | lift | reach | move_object |"), "{cross}");
+    assert_eq!(cross.lines().filter(|l| l.starts_with("| ") && l.contains("** |")).count(), 6, "{cross}");
+    assert!(text(&full.stderr).contains("full episodes of 12 steps"), "{}", text(&full.stderr));
 
     // A corrupt eval.csv is refused before any episode runs.
     std::fs::write(out_dir.join("eval.csv"), "not,an,eval,log\n").unwrap();
