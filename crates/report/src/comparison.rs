@@ -1,7 +1,8 @@
 //! Methods compared over seeds, like the paper's Figure 4: one panel per main task, the main
 //! task's success rate of every method, the mean over seeds with a ±1 standard deviation band.
 //! The online methods (LfGP, DAC) are placed at the environment steps of each evaluation, the
-//! BC methods at their updates, as the paper plots them.
+//! BC methods at their updates, as the paper plots them. A method whose runs have one evaluation
+//! each (BC with early stopping) is drawn as those points and their mean ± std, not as a line.
 
 use crate::curves::{PlotError, draw_rate_legend, draw_rate_mesh};
 use crate::font::{FONT, register_font};
@@ -47,6 +48,22 @@ pub fn method_curve(runs: &[&RunCurve]) -> Vec<(u64, f64, f64, usize)> {
             (x, mean, std, rates.len())
         })
         .collect()
+}
+
+/// The runs' points of a method evaluated once a run, and their (mean x, mean, std).
+pub type SingleEvaluations = (Vec<(u64, f64)>, (f64, f64, f64));
+
+/// For a method whose every run has a single evaluation (BC with early stopping reports the kept
+/// weights once, each run at its own update count): the runs' points and their (mean x, mean,
+/// std). `None` when some run has a curve: then [`method_curve`] is drawn.
+pub fn single_evaluations(runs: &[&RunCurve]) -> Option<SingleEvaluations> {
+    if runs.is_empty() || runs.iter().any(|r| r.points.len() != 1) {
+        return None;
+    }
+    let points: Vec<(u64, f64)> = runs.iter().map(|r| r.points[0]).collect();
+    let (x, _) = mean_std(&points.iter().map(|p| p.0 as f64).collect::<Vec<_>>());
+    let (mean, std) = mean_std(&points.iter().map(|p| p.1).collect::<Vec<_>>());
+    Some((points, (x, mean, std)))
 }
 
 /// The colour of a method: the same in every panel and picture.
@@ -99,18 +116,31 @@ pub fn plot_comparison(runs: &[RunCurve], path: &Path) -> Result<(), PlotError> 
             draw_rate_mesh(&mut chart, "env steps (LfGP, DAC) · updates (BC)", 14)?;
             for method in methods {
                 let of_method: Vec<&RunCurve> = runs.iter().filter(|r| r.main_task == *task && r.method == method).collect();
-                let curve = method_curve(&of_method);
                 let c = colour(method);
+                let seeds = of_method.len();
+                let label = format!("{method} ({seeds} seed{})", if seeds == 1 { "" } else { "s" });
+                if let Some((points, (x, mean, std))) = single_evaluations(&of_method) {
+                    // Points at unrelated update counts are no curve: each run's point, and the
+                    // mean with a ±1 std bar at the mean count.
+                    chart
+                        .draw_series(points.iter().map(|&(x, rate)| Circle::new((x as f64, rate), 4, c.filled())))?
+                        .label(label)
+                        .legend(move |(x, y)| Circle::new((x + 12, y), 4, c.filled()));
+                    let bar = vec![(x, (mean - std).max(0.0)), (x, (mean + std).min(1.0))];
+                    chart.draw_series(std::iter::once(PathElement::new(bar, c.stroke_width(3))))?;
+                    chart.draw_series(std::iter::once(Cross::new((x, mean), 8, c.stroke_width(3))))?;
+                    continue;
+                }
+                let curve = method_curve(&of_method);
                 if curve.iter().any(|p| p.2 > 0.0) {
                     let upper = curve.iter().map(|&(x, m, s, _)| (x as f64, (m + s).min(1.0)));
                     let lower = curve.iter().rev().map(|&(x, m, s, _)| (x as f64, (m - s).max(0.0)));
                     chart.draw_series(std::iter::once(Polygon::new(upper.chain(lower).collect::<Vec<_>>(), c.mix(0.18).filled())))?;
                 }
                 let style = c.stroke_width(3);
-                let seeds = of_method.len();
                 chart
                     .draw_series(LineSeries::new(curve.iter().map(|&(x, m, _, _)| (x as f64, m)), style))?
-                    .label(format!("{method} ({seeds} seed{})", if seeds == 1 { "" } else { "s" }))
+                    .label(label)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
                 chart.draw_series(curve.iter().map(|&(x, m, _, _)| Circle::new((x as f64, m), 4, c.filled())))?;
             }
@@ -144,11 +174,23 @@ mod tests {
     }
 
     #[test]
+    fn runs_of_one_evaluation_each_are_points_with_their_mean() {
+        let (a, b, c) =
+            (run("bc_early_stop", 1, &[(300, 0.2)]), run("bc_early_stop", 2, &[(500, 0.6)]), run("bc", 1, &[(0, 0.1), (9, 0.5)]));
+        let (points, (x, mean, std)) = single_evaluations(&[&a, &b]).unwrap();
+        assert_eq!(points, [(300, 0.2), (500, 0.6)]);
+        assert!((x - 400.0).abs() < 1e-12 && (mean - 0.4).abs() < 1e-12 && (std - 0.2).abs() < 1e-12);
+        assert_eq!(single_evaluations(&[&a, &c]), None, "one run has a curve");
+        assert_eq!(single_evaluations(&[]), None);
+    }
+
+    #[test]
     fn comparison_png_has_a_panel_per_main_task() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("figure4.png");
         let mut runs =
             vec![run("lfgp", 1, &[(0, 0.0), (1000, 0.6)]), run("lfgp", 2, &[(0, 0.1), (1000, 0.8)]), run("bc", 1, &[(500, 0.3)])];
+        runs.extend([run("bc_early_stop", 1, &[(300, 0.2)]), run("bc_early_stop", 2, &[(450, 0.4)])]);
         runs.push(RunCurve { main_task: Task::Insert, ..run("dac", 1, &[(0, 0.0), (1000, 0.1)]) });
         plot_comparison(&runs, &path).unwrap();
         let bytes = std::fs::read(&path).unwrap();
