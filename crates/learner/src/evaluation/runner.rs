@@ -117,8 +117,8 @@ fn run_episode(
             dense_return += f64::from(result.status.reward[planned.env_index]);
         }
         observation = result.observation;
-        latched.clone_from(&result.status.success);
-        if success_step.is_none() && result.status.success[planned.env_index] {
+        latched = result.status.success;
+        if success_step.is_none() && latched[planned.env_index] {
             success_step = Some(result.step);
             if !full {
                 break;
