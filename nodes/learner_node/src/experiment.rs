@@ -265,8 +265,13 @@ pub fn run_online_observed(
                 format!(
                     "updates {}, episode {episode}{}{last_eval_line}",
                     trainer.updates(),
-                    m.map(|m| format!(", critic loss {:.3}, disc bce {:.3}, reward {:.2}", m.sac.critic_loss, m.disc_bce, m.reward_mean))
-                        .unwrap_or_default()
+                    m.map(|m| {
+                        format!(
+                            ", critic loss {:.3}, disc bce {:.3}, reward {:.2}, grad norm critic {:.1} policy {:.1}",
+                            m.sac.critic_loss, m.disc_bce, m.reward_mean, m.sac.critic_grad_norm, m.sac.policy_grad_norm
+                        )
+                    })
+                    .unwrap_or_default()
                 )
             });
             if last || steps >= s.total_env_steps {

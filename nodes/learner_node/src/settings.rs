@@ -20,6 +20,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::string("method", "lfgp", "what to train").choices(&Method::NAMES),
         ParamSpec::string("main_task", "stack", "main task; LfGP and multitask BC learn its whole task list")
             .choices(&lfgp_core::tasks::main_task_names()),
+        ParamSpec::bool(
+            "auxiliary_tasks",
+            true,
+            "multitask methods: learn the main task's whole list (the paper); false: the main task alone with the same networks (one head on the shared trunk, one discriminator logit; needs scheduler fixed)",
+        ),
         ParamSpec::string("scheduler", "wrs_hc", "LfGP's intention scheduler (the policy nodes run it; in process, the launch does)")
             .choices(&SchedulerKind::NAMES),
         ParamSpec::int("seed", 0, "seed of the networks, the update noise and, in process, the environment").range(0.0, 9.0e15),
@@ -73,6 +78,12 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::double("initial_alpha", 0.01, "initial temperature of every task").range(1e-12, 1.0e6),
         ParamSpec::double("gp_lambda", 10.0, "gradient-penalty weight").range(0.0, 1.0e6),
         ParamSpec::double(
+            "grad_clip",
+            10.0,
+            "global L2 norm each SAC parameter group's gradient (critic with trunk, policy, temperatures) is clipped to; 0: no clipping",
+        )
+        .range(0.0, 1.0e12),
+        ParamSpec::double(
             "reward_clip",
             0.0,
             "clip the rewards (discriminator logits) to plus or minus this; 0: no clipping, as the reference",
@@ -123,15 +134,19 @@ fn learner_config(p: &Params) -> LearnerConfig {
     use lfgp_learner::AdamConfig;
     let wd = p.double("weight_decay");
     let d = LearnerConfig::default();
-    let clip = 10.0;
+    // The reference clips every group at 10; the discriminator is never clipped.
+    let clip = |c: AdamConfig| match p.double("grad_clip") {
+        x if x > 0.0 => c.clipped(x),
+        _ => c,
+    };
     LearnerConfig {
         sac: lfgp_learner::SacConfig {
             gamma: p.double("gamma"),
             tau: p.double("tau"),
             initial_alpha: p.double("initial_alpha"),
-            policy_optimizer: AdamConfig::adamw(p.double("policy_lr"), wd).clipped(clip),
-            critic_optimizer: AdamConfig::adamw(p.double("critic_lr"), wd).clipped(clip),
-            alpha_optimizer: AdamConfig::adam(p.double("alpha_lr"), 0.0).clipped(clip),
+            policy_optimizer: clip(AdamConfig::adamw(p.double("policy_lr"), wd)),
+            critic_optimizer: clip(AdamConfig::adamw(p.double("critic_lr"), wd)),
+            alpha_optimizer: clip(AdamConfig::adam(p.double("alpha_lr"), 0.0)),
             ..d.sac
         },
         disc_optimizer: AdamConfig::adamw(p.double("disc_lr"), wd),
@@ -147,7 +162,8 @@ pub struct RunSettings {
     pub method: Method,
     /// The main task.
     pub main: Task,
-    /// The learned tasks (main task's list for multitask methods, else the main task alone).
+    /// The learned tasks (main task's list for multitask methods unless `auxiliary_tasks` is
+    /// false, else the main task alone).
     pub tasks: Vec<Task>,
     /// Index of the main task in `tasks`.
     pub main_index: usize,
@@ -204,14 +220,22 @@ impl RunSettings {
     pub fn from_params(p: &Params) -> Result<RunSettings> {
         let method = Method::parse(&p.string("method")).map_err(|e| anyhow!("{e}"))?;
         let main = Task::from_name(&p.string("main_task")).ok_or_else(|| anyhow!("unknown main_task {:?}", p.string("main_task")))?;
-        let (tasks, main_index) = if method.multitask() {
+        let scheduler: SchedulerKind = p.string("scheduler").parse().map_err(|e| anyhow!("{e}"))?;
+        let (tasks, main_index) = if method.multitask() && p.bool("auxiliary_tasks") {
             let list = task_list(main);
             let i = list.iter().position(|&t| t == main).expect("a task list holds its main task");
             (list, i)
         } else {
+            // Every scheduler but the fixed one draws intentions from the whole list, which a
+            // learner of the main task alone has no heads for.
+            if method == Method::Lfgp && scheduler != SchedulerKind::Fixed {
+                bail!(
+                    "auxiliary_tasks false leaves LfGP one intention, the main task's: it needs scheduler fixed, not {}",
+                    scheduler.name()
+                );
+            }
             (vec![main], 0)
         };
-        let scheduler: SchedulerKind = p.string("scheduler").parse().map_err(|e| anyhow!("{e}"))?;
         let u = |name: &str| p.int(name).max(0) as u64;
         let batch_size = u("batch_size") as usize;
         let sizes = NetworkSizes {

@@ -65,6 +65,48 @@ fn the_quickstart_file_is_valid() {
     assert_eq!(s.online.learner.reward_clip, 3.0, "the quick start bounds its rewards");
 }
 
+/// `grad_clip` sets the clipping norm of the three SAC groups (10 by default, the reference's),
+/// 0 turns it off; the discriminator stays unclipped either way.
+#[test]
+fn grad_clip_reaches_every_sac_group() {
+    let dir_scratch = lfgp_test_support::scratch("grad-clip");
+    let file = dir_scratch.path().join("clip.yaml");
+    let groups = |text: &str| {
+        std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    method: lfgp\n{text}")).unwrap();
+        let l = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap().online.learner;
+        let sac = l.sac;
+        assert_eq!(l.disc_optimizer.max_grad_norm, None, "{text}");
+        [sac.critic_optimizer.max_grad_norm, sac.policy_optimizer.max_grad_norm, sac.alpha_optimizer.max_grad_norm]
+    };
+    assert_eq!(groups(""), [Some(10.0); 3]);
+    assert_eq!(groups("    grad_clip: 2.5\n"), [Some(2.5); 3]);
+    assert_eq!(groups("    grad_clip: 0.0\n"), [None; 3]);
+}
+
+/// `auxiliary_tasks: false` gives a multitask method the main task alone (one head, one
+/// expert buffer of the multitask share), and LfGP then only the fixed scheduler.
+#[test]
+fn without_auxiliary_tasks_a_multitask_method_learns_the_main_task_alone() {
+    let dir_scratch = lfgp_test_support::scratch("aux-tasks");
+    let file = dir_scratch.path().join("aux.yaml");
+    let settings = |text: &str| {
+        std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    main_task: stack\n{text}")).unwrap();
+        let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
+        let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
+        RunSettings::from_params(&Params::resolve(param_specs(), &args, &identity).unwrap())
+    };
+    let full = settings("    method: lfgp\n    scheduler: fixed\n").unwrap();
+    assert_eq!((full.tasks.len(), full.main_index, full.online.sizes.tasks), (6, 2, 6));
+    for method in ["lfgp", "multitask_bc"] {
+        let alone = settings(&format!("    method: {method}\n    scheduler: fixed\n    auxiliary_tasks: false\n")).unwrap();
+        assert_eq!(alone.task_names(), ["stack"], "{method}");
+        assert_eq!((alone.main_index, alone.online.sizes.tasks, alone.online.main_index), (0, 1, 0), "{method}");
+        assert_eq!(lfgp_learner_node::experts::expert_shares(&alone), [(800, 200)], "{method}: the multitask share of one task");
+    }
+    let err = settings("    method: lfgp\n    auxiliary_tasks: false\n").unwrap_err().to_string();
+    assert!(err.contains("auxiliary_tasks") && err.contains("scheduler fixed"), "{err}");
+}
+
 #[test]
 fn wrong_values_are_refused_with_the_parameter_named() {
     let dir_scratch = lfgp_test_support::scratch("params");
@@ -77,6 +119,7 @@ fn wrong_values_are_refused_with_the_parameter_named() {
         ("updates_per_step: many", "updates_per_step"),
         ("expert_noise: -0.1", "expert_noise"),
         ("reward_clip: -1.0", "reward_clip"),
+        ("grad_clip: -1.0", "grad_clip"),
     ] {
         std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    {text}\n")).unwrap();
         let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
