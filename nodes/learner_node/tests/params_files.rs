@@ -65,6 +65,12 @@ fn the_quickstart_file_is_valid() {
     assert_eq!(s.online.learner.reward_clip, 3.0, "the quick start bounds its rewards");
 }
 
+/// The run settings of a learner section holding `lines` (each indented by four spaces), written to `file`.
+fn learner_settings(file: &Path, lines: &str) -> anyhow::Result<RunSettings> {
+    std::fs::write(file, format!("/**/learner:\n  ros__parameters:\n{lines}")).unwrap();
+    RunSettings::from_params(&resolve(file, "learner", param_specs()))
+}
+
 /// `grad_clip` sets the clipping norm of the three SAC groups (10 by default, the reference's),
 /// 0 turns it off; the discriminator stays unclipped either way.
 #[test]
@@ -72,8 +78,7 @@ fn grad_clip_reaches_every_sac_group() {
     let dir_scratch = lfgp_test_support::scratch("grad-clip");
     let file = dir_scratch.path().join("clip.yaml");
     let groups = |text: &str| {
-        std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    method: lfgp\n{text}")).unwrap();
-        let l = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap().online.learner;
+        let l = learner_settings(&file, &format!("    method: lfgp\n{text}")).unwrap().online.learner;
         let sac = l.sac;
         assert_eq!(l.disc_optimizer.max_grad_norm, None, "{text}");
         [sac.critic_optimizer.max_grad_norm, sac.policy_optimizer.max_grad_norm, sac.alpha_optimizer.max_grad_norm]
@@ -89,12 +94,7 @@ fn grad_clip_reaches_every_sac_group() {
 fn without_auxiliary_tasks_a_multitask_method_learns_the_main_task_alone() {
     let dir_scratch = lfgp_test_support::scratch("aux-tasks");
     let file = dir_scratch.path().join("aux.yaml");
-    let settings = |text: &str| {
-        std::fs::write(&file, format!("/**/learner:\n  ros__parameters:\n    main_task: stack\n{text}")).unwrap();
-        let args = RosArgs::split(["--ros-args".to_string(), "--params-file".into(), file.display().to_string()]).unwrap().1;
-        let identity = NodeIdentity::resolve("/lfgp", "learner", &args).unwrap();
-        RunSettings::from_params(&Params::resolve(param_specs(), &args, &identity).unwrap())
-    };
+    let settings = |text: &str| learner_settings(&file, &format!("    main_task: stack\n{text}"));
     let full = settings("    method: lfgp\n    scheduler: fixed\n").unwrap();
     assert_eq!((full.tasks.len(), full.main_index, full.online.sizes.tasks), (6, 2, 6));
     for method in ["lfgp", "multitask_bc"] {
