@@ -420,6 +420,11 @@ mod tests {
 
     /// The quick start's settings, shrunk to a run of a few hundred steps with tiny networks.
     fn settings(method: &str, out: &std::path::Path) -> RunSettings {
+        settings_with(method, &[], out)
+    }
+
+    /// [`settings`] with more learner parameters set.
+    fn settings_with(method: &str, more: &[(&str, &str)], out: &std::path::Path) -> RunSettings {
         let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/quickstart.yaml");
         let mut argv = vec!["--ros-args".to_string(), "--params-file".into(), file.display().to_string()];
         for (name, value) in [
@@ -433,7 +438,10 @@ mod tests {
             ("eval_every_steps", "0"),
             ("checkpoint_every_updates", "0"),
             ("threads", "2"),
-        ] {
+        ]
+        .iter()
+        .chain(more)
+        {
             argv.extend(["-p".to_string(), format!("learner:{name}:={value}")]);
         }
         let args = RosArgs::split(argv).unwrap().1;
@@ -502,5 +510,26 @@ mod tests {
             // Every transition after the warm-up got its update, the last one's included.
             assert_eq!((summary.env_steps, summary.updates), (140, 110), "{method}");
         }
+    }
+
+    /// `auxiliary_tasks: false`: LfGP's learner runs on the main task alone, one head acting at
+    /// every step, and its evaluation judges that head on the main task only.
+    #[test]
+    fn lfgp_without_auxiliary_tasks_trains_and_evaluates_one_head() {
+        let scratch = lfgp_test_support::scratch("lfgp-alone");
+        let more = [("auxiliary_tasks", "false"), ("scheduler", "fixed"), ("eval_episodes", "2"), ("eval_episode_steps", "12")];
+        let s = settings_with("lfgp", &more, scratch.path());
+        assert_eq!(s.task_names(), [s.main.name()]);
+        let mut acted = 0;
+        let mut observe = |step: &ActingStep| -> Result<()> {
+            assert_eq!((step.actor.tasks(), step.head), (1, 0));
+            acted += 1;
+            Ok(())
+        };
+        let mut recorder = crate::report::Recorder::new(&s).unwrap();
+        let summary = run_online_observed(&s, experts(1), &mut recorder, &Arc::new(AtomicBool::new(false)), &mut observe).unwrap();
+        assert_eq!((acted, summary.env_steps, summary.updates), (140, 140, 110));
+        let last = recorder.last().expect("the run evaluates at its end");
+        assert_eq!((last.tasks.clone(), last.episodes_per_task), (vec![s.main.name().to_string()], 2));
     }
 }
