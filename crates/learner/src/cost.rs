@@ -64,6 +64,11 @@ fn discriminator(n: u64, sizes: &NetworkSizes, tasks: usize) -> u64 {
 pub fn lfgp_update_multiply_adds(sizes: &NetworkSizes, n: usize) -> u64 {
     let (n, t) = (n as u64, sizes.tasks as u64);
     let (h, a) = (sizes.hidden, sizes.action_dim);
+    let rewards = forward(n, &[sizes.obs_dim + a, sizes.disc_hidden, sizes.disc_hidden, sizes.tasks]);
+    if !sizes.shared_trunk {
+        // Every task's own networks on every row: DAC's SAC part once per task.
+        return discriminator(n, sizes, sizes.tasks) + rewards + t * dac_sac_multiply_adds(sizes, n);
+    }
     let trunk = [sizes.obs_dim, h, h];
     let policy = [h, h, 2 * a];
     let q = [h + a, h, 1];
@@ -82,14 +87,19 @@ pub fn lfgp_update_multiply_adds(sizes: &NetworkSizes, n: usize) -> u64 {
         + 2 * t * forward(n, &q)
         + 2 * t * backward(n, &q, Grad::InputColumns(a))
         + t * backward(n, &policy, Grad::Weights { input: false });
-    let rewards = forward(n, &[sizes.obs_dim + a, sizes.disc_hidden, sizes.disc_hidden, sizes.tasks]);
     discriminator(n, sizes, sizes.tasks) + rewards + critic + actor
 }
 
 /// One DAC update ([`crate::DacLearner::update`]): separate policy `[obs, H, H, 2A]` and twin Q
 /// `[obs + A, H, H, 1]` networks, one task.
 pub fn dac_update_multiply_adds(sizes: &NetworkSizes, n: usize) -> u64 {
-    let n = n as u64;
+    let rows = n as u64;
+    let rewards = forward(rows, &[sizes.obs_dim + sizes.action_dim, sizes.disc_hidden, sizes.disc_hidden, 1]);
+    discriminator(rows, sizes, 1) + rewards + dac_sac_multiply_adds(sizes, rows)
+}
+
+/// The SAC part (critic, policy and α losses) of one task's separate networks on `n` rows.
+fn dac_sac_multiply_adds(sizes: &NetworkSizes, n: u64) -> u64 {
     let (h, a) = (sizes.hidden, sizes.action_dim);
     let policy = [sizes.obs_dim, h, h, 2 * a];
     let q = [sizes.obs_dim + a, h, h, 1];
@@ -99,8 +109,7 @@ pub fn dac_update_multiply_adds(sizes: &NetworkSizes, n: usize) -> u64 {
         + 2 * forward(n, &q)
         + 2 * backward(n, &q, Grad::InputColumns(a))
         + backward(n, &policy, Grad::Weights { input: false });
-    let rewards = forward(n, &[sizes.obs_dim + a, sizes.disc_hidden, sizes.disc_hidden, 1]);
-    discriminator(n, sizes, 1) + rewards + critic + actor
+    critic + actor
 }
 
 /// One multitask BC update ([`crate::bc::BcLearner::update`]) with `n` rows of every task: per
@@ -108,6 +117,10 @@ pub fn dac_update_multiply_adds(sizes: &NetworkSizes, n: usize) -> u64 {
 pub fn multitask_bc_update_multiply_adds(sizes: &NetworkSizes, n: usize) -> u64 {
     let (n, t) = (n as u64, sizes.tasks as u64);
     let h = sizes.hidden;
+    if !sizes.shared_trunk {
+        let policy = [sizes.obs_dim, h, h, 2 * sizes.action_dim];
+        return t * (forward(n, &policy) + backward(n, &policy, Grad::Weights { input: false }));
+    }
     let trunk = [sizes.obs_dim, h, h];
     let policy = [h, h, 2 * sizes.action_dim];
     t * (forward(n, &trunk)
@@ -127,7 +140,7 @@ mod tests {
 
     /// Odd sizes, so that a width counted in the wrong place shows.
     fn sizes(tasks: usize) -> NetworkSizes {
-        NetworkSizes { obs_dim: 60, action_dim: 4, hidden: 24, disc_hidden: 20, tasks }
+        NetworkSizes { obs_dim: 60, action_dim: 4, hidden: 24, disc_hidden: 20, tasks, shared_trunk: true }
     }
 
     fn batches(sizes: &NetworkSizes, tasks: usize, n: usize) -> (SacBatch, DiscBatch) {
@@ -155,9 +168,10 @@ mod tests {
 
     #[test]
     fn lfgp_count_is_what_the_update_multiplies() {
-        for (tasks, n) in [(3, 7), (6, 16)] {
-            let s = sizes(tasks);
-            assert_eq!(lfgp_update_multiply_adds(&s, n), measured::<MultitaskActorCritic>(s, n), "{tasks} tasks, {n} rows");
+        for (tasks, n, shared_trunk) in [(3, 7, true), (6, 16, true), (3, 7, false), (6, 16, false)] {
+            let s = NetworkSizes { shared_trunk, ..sizes(tasks) };
+            let counted = lfgp_update_multiply_adds(&s, n);
+            assert_eq!(counted, measured::<MultitaskActorCritic>(s, n), "{tasks} tasks, {n} rows, shared trunk {shared_trunk}");
         }
     }
 
@@ -169,7 +183,12 @@ mod tests {
 
     #[test]
     fn multitask_bc_count_is_what_the_update_multiplies() {
-        let s = sizes(3);
+        multitask_bc_count(true);
+        multitask_bc_count(false);
+    }
+
+    fn multitask_bc_count(shared_trunk: bool) {
+        let s = NetworkSizes { shared_trunk, ..sizes(3) };
         let mut g = Noise::from_seed(5);
         let buffers = (0..s.tasks)
             .map(|_| {
@@ -183,12 +202,12 @@ mod tests {
             })
             .collect();
         let experts = ExpertBuffers::new(buffers).unwrap();
-        let cfg = ActorCriticConfig { obs_dim: s.obs_dim, action_dim: s.action_dim, hidden: s.hidden, tasks: s.tasks };
+        let cfg = ActorCriticConfig { obs_dim: s.obs_dim, action_dim: s.action_dim, hidden: s.hidden, tasks: s.tasks, shared_trunk };
         let net = MultitaskActorCritic::new(cfg, g.rng(), DType::F32, &Device::Cpu).unwrap();
         let mut learner = BcLearner::new(net, BcConfig { batch_size: 11, ..BcConfig::default() }).unwrap();
         learner.update(&experts, g.rng()).unwrap();
         let before = multiply_adds_on_this_thread();
         learner.update(&experts, g.rng()).unwrap();
-        assert_eq!(multitask_bc_update_multiply_adds(&s, 11), multiply_adds_on_this_thread() - before);
+        assert_eq!(multitask_bc_update_multiply_adds(&s, 11), multiply_adds_on_this_thread() - before, "shared trunk {shared_trunk}");
     }
 }

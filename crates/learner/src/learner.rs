@@ -23,11 +23,20 @@ pub struct NetworkSizes {
     pub disc_hidden: usize,
     /// Number of tasks (6 for LfGP; DAC always uses 1).
     pub tasks: usize,
+    /// Whether LfGP's heads read a trunk shared by all tasks (true, the paper's network; false:
+    /// every task has DAC's separate networks). DAC's networks never share one.
+    #[serde(default = "shared_trunk_default")]
+    pub shared_trunk: bool,
+}
+
+/// Checkpoints from before the choice existed hold the shared-trunk network.
+fn shared_trunk_default() -> bool {
+    true
 }
 
 impl Default for NetworkSizes {
     fn default() -> Self {
-        Self { obs_dim: 60, action_dim: 4, hidden: 256, disc_hidden: 256, tasks: 6 }
+        Self { obs_dim: 60, action_dim: 4, hidden: 256, disc_hidden: 256, tasks: 6, shared_trunk: true }
     }
 }
 
@@ -44,7 +53,13 @@ pub trait LearnerNetworks: ActorCritic + Sized + Sync {
 impl LearnerNetworks for MultitaskActorCritic {
     const METHOD: &'static str = "lfgp";
     fn build(s: &NetworkSizes, noise: &mut Noise, dtype: DType, device: &Device) -> Result<Self> {
-        let cfg = ActorCriticConfig { obs_dim: s.obs_dim, action_dim: s.action_dim, hidden: s.hidden, tasks: s.tasks };
+        let cfg = ActorCriticConfig {
+            obs_dim: s.obs_dim,
+            action_dim: s.action_dim,
+            hidden: s.hidden,
+            tasks: s.tasks,
+            shared_trunk: s.shared_trunk,
+        };
         Ok(MultitaskActorCritic::new(cfg, noise.rng(), dtype, device)?)
     }
     fn disc_tasks(s: &NetworkSizes) -> usize {

@@ -612,7 +612,7 @@ mod tests {
     use crate::transitions::{STATE_DIM, Transition};
 
     fn sizes() -> NetworkSizes {
-        NetworkSizes { obs_dim: 60, action_dim: 4, hidden: 16, disc_hidden: 16, tasks: 3 }
+        NetworkSizes { obs_dim: 60, action_dim: 4, hidden: 16, disc_hidden: 16, tasks: 3, shared_trunk: true }
     }
 
     fn transition(env: &str, k: u32, last: bool) -> Transition {

@@ -5,6 +5,8 @@
 //! the policy heads under the names of the multitask network (`trunk.0.weight`,
 //! `policy.3.1.bias`, ...); the learner's checkpoint names (`net/trunk.0.weight`, ...) are read
 //! too, so a learner's `tensors.safetensors` loads directly. Critic tensors are ignored.
+//! The multitask network without a shared trunk (heads `policy.<task>.<layer>` reading the
+//! observation, no `trunk.*`) loads as an actor of those heads alone.
 //! The single-task DAC policy network (one MLP `policy.0`, `policy.1`, `policy.2`, no trunk)
 //! loads as a one-head actor: its last layer is the head, the layers before it the trunk. The
 //! node serves such an actor (weight file or checkpoint) only with the `fixed` scheduler, the one
@@ -29,17 +31,21 @@ use std::path::Path;
 pub enum ActorLayout {
     /// The multitask network: trunk `trunk.<layer>`, heads `policy.<task>.<layer>`.
     SharedTrunk,
+    /// The multitask network without a trunk: heads `policy.<task>.<layer>` that read the
+    /// observation.
+    HeadsOnly,
     /// The single-task DAC policy network: one MLP `policy.<layer>`, read as a trunk of every
     /// layer but the last and a one-layer head.
     SingleMlp,
 }
 
-/// The acting half of an actor-critic: trunk (ReLU after every layer) and one policy head per
-/// task (ReLU between its layers, none after the last, which gives mean and pre-softplus std).
+/// The acting half of an actor-critic: trunk (ReLU after every layer; none in the
+/// [`ActorLayout::HeadsOnly`] layout) and one policy head per task (ReLU between its layers,
+/// none after the last, which gives mean and pre-softplus std).
 #[derive(Debug, Clone)]
 pub struct PolicyActor {
     layout: ActorLayout,
-    trunk: Mlp,
+    trunk: Option<Mlp>,
     heads: Vec<Mlp>,
     obs_dim: usize,
     /// Host copies of the same weights: for one observation at a time, plain loops avoid
@@ -120,7 +126,8 @@ impl PolicyActor {
 
     /// The actor in `tensors` (names as in the module docs), which must have `tasks` heads
     /// (1 for the single-task DAC network). The layout is told by the names: a `trunk.0.weight`
-    /// means the multitask network, otherwise `policy.0.weight` means the DAC one.
+    /// means the multitask network, otherwise `policy.0.0.weight` the multitask network without
+    /// a trunk, and `policy.0.weight` the DAC one.
     pub fn from_tensors(tensors: &HashMap<String, Tensor>, tasks: usize) -> Result<PolicyActor> {
         let find = |name: &str| tensors.get(name).or_else(|| tensors.get(&format!("net/{name}")));
         let get = |name: &str| -> Result<Tensor> {
@@ -145,6 +152,12 @@ impl PolicyActor {
                 bail!("the weights have more than {tasks} policy heads");
             }
             (ActorLayout::SharedTrunk, layers("trunk")?, heads)
+        } else if find("policy.0.0.weight").is_some() {
+            let heads = (0..tasks).map(|i| layers(&format!("policy.{i}"))).collect::<Result<Vec<_>>>()?;
+            if tensors.keys().any(|k| k.trim_start_matches("net/").starts_with(&format!("policy.{tasks}."))) {
+                bail!("the weights have more than {tasks} policy heads");
+            }
+            (ActorLayout::HeadsOnly, Vec::new(), heads)
         } else if find("policy.0.weight").is_some() {
             if tasks != 1 {
                 bail!("the weights are a single-task policy network (policy.0, policy.1, ...; no trunk), not an actor with {tasks} heads");
@@ -156,25 +169,28 @@ impl PolicyActor {
             let head = trunk.pop().into_iter().collect();
             (ActorLayout::SingleMlp, trunk, vec![head])
         } else {
-            bail!("no actor in the weights: neither trunk.0.weight (multitask network) nor policy.0.weight (single-task policy network)");
+            bail!(
+                "no actor in the weights: neither trunk.0.weight (multitask network), policy.0.0.weight (multitask network without a trunk) nor policy.0.weight (single-task policy network)"
+            );
         };
-        let obs_dim = trunk[0].in_dim();
+        let obs_dim = trunk.first().unwrap_or(&heads[0][0]).in_dim();
+        let reader = if trunk.is_empty() { "policy head 0" } else { "the trunk" };
         if obs_dim != STATE_DIM && obs_dim != STATE_DIM + 1 {
-            bail!("the trunk reads {obs_dim} inputs; expected {} (observation plus absorbing flag) or {STATE_DIM}", STATE_DIM + 1);
+            bail!("{reader} reads {obs_dim} inputs; expected {} (observation plus absorbing flag) or {STATE_DIM}", STATE_DIM + 1);
         }
         let chained = |layers: &[Linear]| layers.windows(2).all(|w| w[1].in_dim() == w[0].out_dim());
         if !chained(&trunk) {
             bail!("the trunk's layers do not fit together");
         }
-        let hidden = trunk[trunk.len() - 1].out_dim();
+        let features = trunk.last().map_or(obs_dim, Linear::out_dim);
         for (i, head) in heads.iter().enumerate() {
-            if head[0].in_dim() != hidden || !chained(head) || head[head.len() - 1].out_dim() != 2 * ACTION_DIM {
-                bail!("policy head {i} does not fit the trunk ({hidden} features) and a {ACTION_DIM}-D action");
+            if head[0].in_dim() != features || !chained(head) || head[head.len() - 1].out_dim() != 2 * ACTION_DIM {
+                bail!("policy head {i} does not fit its {features} inputs and a {ACTION_DIM}-D action");
             }
         }
-        let trunk = Mlp::from_layers(trunk, Activation::Relu);
+        let trunk = (!trunk.is_empty()).then(|| Mlp::from_layers(trunk, Activation::Relu));
         let heads: Vec<Mlp> = heads.into_iter().map(|h| Mlp::from_layers(h, Activation::Relu)).collect();
-        let host_trunk = HostLayer::layers(&trunk)?;
+        let host_trunk = trunk.as_ref().map(HostLayer::layers).transpose()?.unwrap_or_default();
         let host_heads = heads.iter().map(HostLayer::layers).collect::<Result<Vec<_>>>()?;
         let normalizer = ObsNormalizer::from_tensors(tensors)?;
         Ok(PolicyActor { layout, trunk, heads, obs_dim, host_trunk, host_heads, normalizer })
@@ -213,15 +229,16 @@ impl PolicyActor {
     /// The actor as safetensors bytes, named in its own [`ActorLayout`].
     pub fn to_safetensors(&self) -> Result<Vec<u8>> {
         let mut tensors: Vec<(String, Tensor)> = match self.layout {
-            ActorLayout::SharedTrunk => {
-                let mut vars = self.trunk.vars("trunk");
+            ActorLayout::SharedTrunk | ActorLayout::HeadsOnly => {
+                let mut vars = self.trunk.as_ref().map(|t| t.vars("trunk")).unwrap_or_default();
                 for (i, head) in self.heads.iter().enumerate() {
                     vars.extend(head.vars(&format!("policy.{i}")));
                 }
                 vars.into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect()
             }
             ActorLayout::SingleMlp => {
-                let layers = self.trunk.layers().iter().chain(self.heads[0].layers());
+                let trunk = self.trunk.as_ref().map(Mlp::layers).unwrap_or_default();
+                let layers = trunk.iter().chain(self.heads[0].layers());
                 layers.enumerate().flat_map(|(i, l)| l.vars(&format!("policy.{i}"))).map(|(n, v)| (n, v.as_tensor().clone())).collect()
             }
         };
@@ -242,7 +259,7 @@ impl PolicyActor {
         self.heads.len()
     }
 
-    /// How the weights were named: multitask network or single-task DAC policy.
+    /// How the weights were named: multitask network (with or without trunk) or single-task DAC policy.
     pub fn layout(&self) -> ActorLayout {
         self.layout
     }
@@ -266,7 +283,10 @@ impl PolicyActor {
     fn distribution(&self, state: &[f32; STATE_DIM], task: usize) -> Result<crate::SquashedGaussian> {
         let head = self.heads.get(task).ok_or_else(|| anyhow!("task {task} out of range: {} heads", self.heads.len()))?;
         let obs = Tensor::from_vec(self.input(state), (1, self.obs_dim), &Device::Cpu)?;
-        let features = self.trunk.forward(&obs, Weights::Detached)?.relu()?;
+        let features = match &self.trunk {
+            Some(trunk) => trunk.forward(&obs, Weights::Detached)?.relu()?,
+            None => obs,
+        };
         Ok(crate::SquashedGaussian::from_head_output(&head.forward(&features, Weights::Detached)?)?)
     }
 
@@ -330,6 +350,33 @@ mod tests {
         }
         let other = PolicyActor::random(6, 16, 4).unwrap();
         assert_ne!(actor.mean_action(&state, 2).unwrap(), other.mean_action(&state, 2).unwrap());
+    }
+
+    #[test]
+    fn a_network_without_trunk_acts_as_its_heads_alone() {
+        let config = ActorCriticConfig { hidden: 16, tasks: 3, shared_trunk: false, ..ActorCriticConfig::default() };
+        let net = MultitaskActorCritic::new(config, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5), DType::F32, &Device::Cpu).unwrap();
+        // A learner checkpoint's names (`net/…`, critic included) load as they are.
+        let tensors: HashMap<String, Tensor> = net.named_tensors().unwrap().into_iter().map(|(n, t)| (format!("net/{n}"), t)).collect();
+        let actor = PolicyActor::from_tensors(&tensors, 3).unwrap();
+        assert_eq!(actor.layout(), ActorLayout::HeadsOnly);
+        let state: [f32; STATE_DIM] = std::array::from_fn(|i| (i as f32 * 0.21).cos());
+        let mut obs = state.to_vec();
+        obs.push(0.0);
+        let obs = Tensor::from_vec(obs, (1, STATE_DIM + 1), &Device::Cpu).unwrap();
+        for task in 0..3 {
+            let learner_side = to_action(&net.mean_action(&obs, task).unwrap()).unwrap();
+            let host = actor.mean_action(&state, task).unwrap();
+            assert!(learner_side.iter().zip(host).all(|(a, b)| (a - b).abs() < 1e-5), "task {task}: {learner_side:?} vs {host:?}");
+        }
+        // What a policy node with a task list of 3 reads from a weight file or the learner's topic.
+        let back = PolicyActor::from_safetensors_for_list(&actor.to_safetensors().unwrap(), 3).unwrap();
+        assert_eq!((back.layout(), back.tasks()), (ActorLayout::HeadsOnly, 3));
+        assert_eq!(back.mean_action(&state, 2).unwrap(), actor.mean_action(&state, 2).unwrap());
+        let names = candle_core::safetensors::load_buffer(&actor.to_safetensors().unwrap(), &Device::Cpu).unwrap();
+        assert!(names.contains_key("policy.2.2.weight") && !names.keys().any(|n| n.starts_with("trunk.")), "{:?}", names.keys());
+        assert!(PolicyActor::from_tensors(&tensors, 2).unwrap_err().to_string().contains("more than 2"));
+        assert!(PolicyActor::from_tensors(&tensors, 4).unwrap_err().to_string().contains("policy.3"));
     }
 
     #[test]

@@ -12,6 +12,13 @@
 //!
 //! The T heads of each kind are one [`HeadStack`]: a layer of every head is one batched
 //! operation, and the SAC losses see every task at once as `(T, n, …)` tensors.
+//!
+//! Without the shared trunk ([`ActorCriticConfig::shared_trunk`] false) every task has networks
+//! of its own, DAC's separate MLPs once per task: policy `obs → H → H → 2A`, twin Q
+//! `[obs, a] → H → H → 1`. The heads then read the observation itself, so no feature is shared
+//! between tasks and the policy loss trains every layer its policy reads (in the shared network the
+//! policy reads a trunk only the critic trains); the tasks still share the data, the scheduler and
+//! the discriminator's hidden layers.
 
 use crate::layers::{HeadStack, Mlp, Weights, split_heads};
 use crate::squashed_gaussian::SquashedGaussian;
@@ -64,19 +71,22 @@ pub struct ActorCriticConfig {
     pub hidden: usize,
     /// Number of tasks, one policy head and one Q pair each (default 6).
     pub tasks: usize,
+    /// Whether the heads read a trunk shared by all tasks (default true, the paper's network);
+    /// false: every head reads the observation and has one hidden layer more (module docs).
+    pub shared_trunk: bool,
 }
 
 impl Default for ActorCriticConfig {
     fn default() -> Self {
-        Self { obs_dim: 60, action_dim: 4, hidden: 256, tasks: 6 }
+        Self { obs_dim: 60, action_dim: 4, hidden: 256, tasks: 6, shared_trunk: true }
     }
 }
 
-/// The LfGP network: shared trunk, per-task policy heads and per-task twin Q heads.
+/// The LfGP network: shared trunk (or none), per-task policy heads and per-task twin Q heads.
 #[derive(Debug, Clone)]
 pub struct MultitaskActorCritic {
     config: ActorCriticConfig,
-    trunk: Mlp,
+    trunk: Option<Mlp>,
     policy_heads: HeadStack,
     q1_heads: HeadStack,
     q2_heads: HeadStack,
@@ -86,17 +96,26 @@ impl MultitaskActorCritic {
     /// A freshly initialised network (PyTorch default init from `rng`: trunk, then policy heads,
     /// then Q1 heads, then Q2 heads), with targets equal to the online critic.
     pub fn new(config: ActorCriticConfig, rng: &mut ChaCha8Rng, dtype: DType, device: &Device) -> Result<Self> {
-        let ActorCriticConfig { obs_dim, action_dim, hidden, tasks } = config;
+        let ActorCriticConfig { obs_dim, action_dim, hidden, tasks, shared_trunk } = config;
         if obs_dim == 0 || action_dim == 0 || hidden == 0 || tasks == 0 {
             candle_core::bail!("actor-critic sizes must be positive, got {config:?}");
         }
         // The trunk's ReLU after its last layer is part of the trunk: build it as
-        // obs → H → H and apply the final ReLU in `features`.
-        let mut trunk = Mlp::new(rng, &[obs_dim, hidden, hidden], crate::layers::Activation::Relu, dtype, device)?;
-        let policy_heads = HeadStack::new(rng, tasks, &[hidden, hidden, 2 * action_dim], dtype, device)?;
-        let mut q1_heads = HeadStack::new(rng, tasks, &[hidden + action_dim, hidden, 1], dtype, device)?;
-        let mut q2_heads = HeadStack::new(rng, tasks, &[hidden + action_dim, hidden, 1], dtype, device)?;
-        trunk.add_target()?;
+        // obs → H → H and apply the final ReLU in `features`. Without it the heads start at the
+        // observation and take the trunk's two layers into each head (minus the one they share).
+        let (mut trunk, head_input, head_widths): (_, _, &[usize]) = if shared_trunk {
+            let trunk = Mlp::new(rng, &[obs_dim, hidden, hidden], crate::layers::Activation::Relu, dtype, device)?;
+            (Some(trunk), hidden, &[hidden])
+        } else {
+            (None, obs_dim, &[hidden, hidden])
+        };
+        let widths = |input: usize, out: usize| [&[input], head_widths, &[out]].concat();
+        let policy_heads = HeadStack::new(rng, tasks, &widths(head_input, 2 * action_dim), dtype, device)?;
+        let mut q1_heads = HeadStack::new(rng, tasks, &widths(head_input + action_dim, 1), dtype, device)?;
+        let mut q2_heads = HeadStack::new(rng, tasks, &widths(head_input + action_dim, 1), dtype, device)?;
+        if let Some(trunk) = &mut trunk {
+            trunk.add_target()?;
+        }
         q1_heads.add_target()?;
         q2_heads.add_target()?;
         Ok(Self { config, trunk, policy_heads, q1_heads, q2_heads })
@@ -141,7 +160,10 @@ impl ActorCritic for MultitaskActorCritic {
     }
 
     fn features(&self, obs: &Tensor, view: Weights) -> Result<Tensor> {
-        self.trunk.forward_activated(obs, view)
+        match &self.trunk {
+            Some(trunk) => trunk.forward_activated(obs, view),
+            None => Ok(obs.clone()),
+        }
     }
 
     fn policy(&self, features: &Tensor, view: Weights) -> Result<SquashedGaussian> {
@@ -165,7 +187,7 @@ impl ActorCritic for MultitaskActorCritic {
     }
 
     fn critic_vars(&self) -> Vec<(String, Var)> {
-        let mut v = self.trunk.vars("trunk");
+        let mut v = self.trunk.as_ref().map(|t| t.vars("trunk")).unwrap_or_default();
         v.extend(self.q1_heads.vars("q1"));
         v.extend(self.q2_heads.vars("q2"));
         sorted(v)
@@ -176,7 +198,7 @@ impl ActorCritic for MultitaskActorCritic {
     }
 
     fn target_tensors(&self) -> Vec<(String, Tensor)> {
-        let mut v = self.trunk.target_tensors("trunk");
+        let mut v = self.trunk.as_ref().map(|t| t.target_tensors("trunk")).unwrap_or_default();
         v.extend(self.q1_heads.target_tensors("q1"));
         v.extend(self.q2_heads.target_tensors("q2"));
         sorted(v)
@@ -192,10 +214,12 @@ impl ActorCritic for MultitaskActorCritic {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layers::{Activation, Linear};
     use rand::SeedableRng;
+    use std::collections::HashMap;
 
     fn tiny() -> MultitaskActorCritic {
-        let cfg = ActorCriticConfig { obs_dim: 5, action_dim: 2, hidden: 3, tasks: 2 };
+        let cfg = ActorCriticConfig { obs_dim: 5, action_dim: 2, hidden: 3, tasks: 2, shared_trunk: true };
         MultitaskActorCritic::new(cfg, &mut ChaCha8Rng::seed_from_u64(1), DType::F64, &Device::Cpu).unwrap()
     }
 
@@ -215,6 +239,39 @@ mod tests {
         for name in ["trunk.1.bias", "q1.0.0.weight", "q2.1.1.bias", "policy.1.1.weight"] {
             assert!(named.contains(&name.to_string()), "{name} in {named:?}");
         }
+        Ok(())
+    }
+
+    #[test]
+    fn without_trunk_every_task_has_dac_networks_of_its_own() -> Result<()> {
+        let cfg = ActorCriticConfig { obs_dim: 5, action_dim: 2, hidden: 3, tasks: 2, shared_trunk: false };
+        let net = MultitaskActorCritic::new(cfg, &mut ChaCha8Rng::seed_from_u64(1), DType::F64, &Device::Cpu)?;
+        let names = |v: Vec<(String, Var)>| v.into_iter().map(|(n, _)| n).collect::<Vec<_>>();
+        let critic = names(net.critic_vars());
+        assert!(critic.iter().all(|n| n.starts_with("q1.*.") || n.starts_with("q2.*.")), "{critic:?}");
+        assert_eq!(critic.len(), 2 * 3 * 2, "twin Q heads of three layers each: {critic:?}");
+        assert_eq!(names(net.policy_vars()).len(), 3 * 2);
+        assert_eq!(net.target_tensors().len(), critic.len());
+        let named: HashMap<String, Tensor> = net.named_tensors()?.into_iter().collect();
+        // DAC's widths per task: policy obs → H → H → 2A, Q [obs, a] → H → H → 1.
+        for (name, dims) in
+            [("policy.1.0.weight", [3, 5]), ("policy.1.2.weight", [4, 3]), ("q2.0.0.weight", [3, 7]), ("q1.1.2.weight", [1, 3])]
+        {
+            assert_eq!(named[name].dims(), &dims, "{name}");
+        }
+        assert!(!named.keys().any(|n| n.starts_with("trunk.")));
+        // The heads read the observation itself.
+        let obs = Tensor::arange(0.0, 10.0, &Device::Cpu)?.reshape((2, 5))?;
+        assert_eq!(net.features(&obs, Weights::Online)?.to_vec2::<f64>()?, obs.to_vec2::<f64>()?);
+        let by_hand = Mlp::from_layers(
+            (0..3)
+                .map(|l| Linear::from_tensors(&named[&format!("policy.1.{l}.weight")], &named[&format!("policy.1.{l}.bias")]))
+                .collect::<Result<_>>()?,
+            Activation::Relu,
+        );
+        let head = net.policy_head(&obs, 1, Weights::Detached)?.mean.to_vec2::<f64>()?;
+        let hand = by_hand.forward(&obs, Weights::Detached)?.narrow(1, 0, 2)?.to_vec2::<f64>()?;
+        assert_eq!(head, hand);
         Ok(())
     }
 

@@ -365,7 +365,13 @@ pub fn run_bc(s: &RunSettings, experts: ExpertBuffers, sink: &mut dyn EvalSink) 
     let actor;
     match s.method {
         Method::MultitaskBc => {
-            let cfg = ActorCriticConfig { hidden: s.online.sizes.hidden, tasks: s.tasks.len(), ..ActorCriticConfig::default() };
+            let sizes = &s.online.sizes;
+            let cfg = ActorCriticConfig {
+                hidden: sizes.hidden,
+                tasks: s.tasks.len(),
+                shared_trunk: sizes.shared_trunk,
+                ..ActorCriticConfig::default()
+            };
             let net = MultitaskActorCritic::new(cfg, &mut rng, DType::F32, &device)?;
             let mut bc = BcLearner::new(net, s.bc)?;
             train_bc(&mut bc, s, &experts, &mut rng, sink, &mut evaluations)?;
@@ -531,5 +537,37 @@ mod tests {
         assert_eq!((acted, summary.env_steps, summary.updates), (140, 140, 110));
         let last = recorder.last().expect("the run evaluates at its end");
         assert_eq!((last.tasks.clone(), last.episodes_per_task), (vec![s.main.name().to_string()], 2));
+    }
+
+    /// `shared_trunk: false`: LfGP acts and publishes with every task's own networks (an actor
+    /// of heads alone, weights moving as it learns), and multitask BC trains and writes the same
+    /// layout.
+    #[test]
+    fn without_a_shared_trunk_lfgp_and_multitask_bc_train_networks_of_their_own() {
+        let scratch = lfgp_test_support::scratch("no-trunk");
+        let s = settings_with("lfgp", &[("shared_trunk", "false")], &scratch.path().join("lfgp"));
+        assert!(!s.online.sizes.shared_trunk);
+        let (mut checked, mut first, mut moved) = (0, None, false);
+        let mut observe = |step: &ActingStep| -> Result<()> {
+            assert_eq!((step.actor.layout(), step.actor.tasks()), (lfgp_policy::ActorLayout::HeadsOnly, s.tasks.len()));
+            if step.trainer.updates() > 0 {
+                let published = PolicyActor::from_safetensors(&step.trainer.actor_safetensors()?, s.tasks.len())?;
+                assert_eq!(published.layout(), lfgp_policy::ActorLayout::HeadsOnly);
+                let probe = published.mean_action(&[0.3; OBS_DIM], s.main_index)?;
+                moved |= first.get_or_insert(probe) != &probe;
+                checked += 1;
+            }
+            Ok(())
+        };
+        let summary =
+            run_online_observed(&s, experts(s.tasks.len()), &mut NoEval, &Arc::new(AtomicBool::new(false)), &mut observe).unwrap();
+        assert_eq!((summary.env_steps, summary.updates), (140, 110));
+        assert!(checked > 100 && moved, "{checked} steps checked, weights moved: {moved}");
+
+        let bc = settings_with("multitask_bc", &[("shared_trunk", "false"), ("bc_updates", "20")], &scratch.path().join("bc"));
+        let summary = run_bc(&bc, experts(bc.tasks.len()), &mut NoEval).unwrap();
+        assert_eq!(summary.updates, 20);
+        let actor = PolicyActor::load(&bc.out_dir.join("actor.safetensors"), bc.tasks.len()).unwrap();
+        assert_eq!((actor.layout(), actor.tasks()), (lfgp_policy::ActorLayout::HeadsOnly, bc.tasks.len()));
     }
 }

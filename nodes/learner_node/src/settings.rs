@@ -29,6 +29,11 @@ pub fn param_specs() -> Vec<ParamSpec> {
             .choices(&SchedulerKind::NAMES),
         ParamSpec::int("seed", 0, "seed of the networks, the update noise and, in process, the environment").range(0.0, 9.0e15),
         ParamSpec::int("hidden", 256, "hidden units of the actor-critic (trunk and heads)").range(1.0, 65536.0),
+        ParamSpec::bool(
+            "shared_trunk",
+            true,
+            "LfGP and multitask BC: the heads read a trunk shared by all tasks (the paper); false: every task has DAC's separate policy and Q networks",
+        ),
         ParamSpec::int("disc_hidden", 256, "hidden units of the discriminator").range(1.0, 65536.0),
         ParamSpec::int("batch_size", 256, "rows of every batch").range(1.0, 1.0e7),
         ParamSpec::int("buffer_warmup", 25_000, "env steps before the first update").range(0.0, 9.0e15),
@@ -242,6 +247,7 @@ impl RunSettings {
             hidden: u("hidden") as usize,
             disc_hidden: u("disc_hidden") as usize,
             tasks: tasks.len(),
+            shared_trunk: p.bool("shared_trunk"),
             ..NetworkSizes::default()
         };
         let online = OnlineConfig {

@@ -88,6 +88,17 @@ fn grad_clip_reaches_every_sac_group() {
     assert_eq!(groups("    grad_clip: 0.0\n"), [None; 3]);
 }
 
+/// `shared_trunk` reaches the network sizes (and so the checkpoints, which refuse a resume into
+/// the other layout): true by default, the paper's network.
+#[test]
+fn shared_trunk_reaches_the_network_sizes() {
+    let dir_scratch = lfgp_test_support::scratch("shared-trunk");
+    let file = dir_scratch.path().join("trunk.yaml");
+    let shared = |text: &str| learner_settings(&file, &format!("    method: lfgp\n{text}")).unwrap().online.sizes.shared_trunk;
+    assert!(shared(""));
+    assert!(!shared("    shared_trunk: false\n"));
+}
+
 /// `auxiliary_tasks: false` gives a multitask method the main task alone (one head, one
 /// expert buffer of the multitask share), and LfGP then only the fixed scheduler.
 #[test]

@@ -28,7 +28,7 @@ fn experts(tasks: usize, n: usize, seed: u64) -> ExpertBuffers {
 }
 
 fn multitask_net(tasks: usize, seed: u64) -> MultitaskActorCritic {
-    let config = ActorCriticConfig { obs_dim: ROW_DIM, action_dim: ACTION_DIM, hidden: 32, tasks };
+    let config = ActorCriticConfig { obs_dim: ROW_DIM, action_dim: ACTION_DIM, hidden: 32, tasks, shared_trunk: true };
     MultitaskActorCritic::new(config, &mut ChaCha8Rng::seed_from_u64(seed), DType::F32, &Device::Cpu).unwrap()
 }
 

@@ -101,7 +101,7 @@ fn discriminator_loss_with_gradient_penalty_matches_finite_differences() {
 }
 
 fn tiny_net() -> MultitaskActorCritic {
-    let cfg = ActorCriticConfig { obs_dim: 4, action_dim: 2, hidden: 5, tasks: 2 };
+    let cfg = ActorCriticConfig { obs_dim: 4, action_dim: 2, hidden: 5, tasks: 2, shared_trunk: true };
     MultitaskActorCritic::new(cfg, &mut ChaCha8Rng::seed_from_u64(5), DType::F64, &Device::Cpu).unwrap()
 }
 

@@ -14,7 +14,7 @@ use lfgp_policy::MultitaskActorCritic;
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-const SIZES: NetworkSizes = NetworkSizes { obs_dim: 10, action_dim: 4, hidden: 16, disc_hidden: 12, tasks: 6 };
+const SIZES: NetworkSizes = NetworkSizes { obs_dim: 10, action_dim: 4, hidden: 16, disc_hidden: 12, tasks: 6, shared_trunk: true };
 const ROWS: usize = 20;
 const UPDATES: u64 = 3;
 

@@ -134,7 +134,7 @@ const Q2_TARGET: [f64; 2] = [1.1, 0.2];
 /// A network whose heads ignore their inputs: every weight 0, output biases set by hand, so
 /// every policy head is a fixed Gaussian and every Q head a constant.
 fn hand_net() -> MultitaskActorCritic {
-    let cfg = ActorCriticConfig { obs_dim: 3, action_dim: 2, hidden: 2, tasks: 2 };
+    let cfg = ActorCriticConfig { obs_dim: 3, action_dim: 2, hidden: 2, tasks: 2, shared_trunk: true };
     let net = MultitaskActorCritic::new(cfg, &mut ChaCha8Rng::seed_from_u64(0), DType::F64, &dev()).unwrap();
     let set = |v: &Var, values: Vec<f64>| v.set(&Tensor::from_vec(values, v.shape().clone(), &dev()).unwrap()).unwrap();
     // <group>.*.<layer>.<weight|bias>, heads stacked: only the output layer's biases `(T, out)`

@@ -7,7 +7,7 @@ use candle_core::{DType, Device};
 use lfgp_learner::{DiscBatch, Learner, LearnerConfig, LearnerNetworks, NetworkSizes, SacBatch, UpdateMetrics};
 use lfgp_policy::{DacNets, MultitaskActorCritic, multiply_adds_on_this_thread};
 
-const SIZES: NetworkSizes = NetworkSizes { obs_dim: 6, action_dim: 2, hidden: 8, disc_hidden: 7, tasks: 3 };
+const SIZES: NetworkSizes = NetworkSizes { obs_dim: 6, action_dim: 2, hidden: 8, disc_hidden: 7, tasks: 3, shared_trunk: true };
 /// Odd, so the parts differ in length.
 const ROWS: usize = 7;
 const UPDATES: u64 = 4;

@@ -5,7 +5,7 @@
 use candle_core::{DType, Device, Tensor};
 use lfgp_learner::{DacLearner, DiscBatch, Learner, LearnerConfig, LearnerNetworks, LfgpLearner, NetworkSizes, SacBatch};
 
-const SIZES: NetworkSizes = NetworkSizes { obs_dim: 6, action_dim: 2, hidden: 8, disc_hidden: 7, tasks: 3 };
+const SIZES: NetworkSizes = NetworkSizes { obs_dim: 6, action_dim: 2, hidden: 8, disc_hidden: 7, tasks: 3, shared_trunk: true };
 
 /// The batches of update `k`, with row 0 absorbing.
 fn batches(k: u64, tasks: usize, rows: usize) -> (SacBatch, DiscBatch) {
@@ -99,6 +99,17 @@ fn loading_the_wrong_method_or_a_missing_checkpoint_fails_cleanly() {
     other.save(&dir).unwrap();
     let mut l = l;
     assert!(l.restore(&dir).is_err());
+    // So is one of the other layout, and a checkpoint without the trunk loads as that layout.
+    let no_trunk = LfgpLearner::new(NetworkSizes { shared_trunk: false, ..SIZES }, LearnerConfig::default(), 1, DType::F32, &dev).unwrap();
+    no_trunk.save(&dir).unwrap();
+    let err = l.restore(&dir).unwrap_err().to_string();
+    assert!(err.contains("shared_trunk: false"), "{err}");
+    let back = LfgpLearner::load(&dir, &dev).unwrap();
+    assert!(!back.sizes().shared_trunk);
+    use lfgp_policy::ActorCritic as _;
+    let names = |l: &LfgpLearner| l.model().named_tensors().unwrap().into_iter().map(|(n, _)| n).collect::<Vec<_>>();
+    assert_eq!(names(&back), names(&no_trunk));
+    assert!(names(&back).iter().all(|n| !n.starts_with("trunk.")));
 }
 
 #[test]
