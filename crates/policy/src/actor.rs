@@ -146,18 +146,13 @@ impl PolicyActor {
             }
             Ok(layers)
         };
-        let (layout, trunk, heads) = if find("trunk.0.weight").is_some() {
+        let shared_trunk = find("trunk.0.weight").is_some();
+        let (layout, trunk, heads) = if shared_trunk || find("policy.0.0.weight").is_some() {
             let heads = (0..tasks).map(|i| layers(&format!("policy.{i}"))).collect::<Result<Vec<_>>>()?;
             if tensors.keys().any(|k| k.trim_start_matches("net/").starts_with(&format!("policy.{tasks}."))) {
                 bail!("the weights have more than {tasks} policy heads");
             }
-            (ActorLayout::SharedTrunk, layers("trunk")?, heads)
-        } else if find("policy.0.0.weight").is_some() {
-            let heads = (0..tasks).map(|i| layers(&format!("policy.{i}"))).collect::<Result<Vec<_>>>()?;
-            if tensors.keys().any(|k| k.trim_start_matches("net/").starts_with(&format!("policy.{tasks}."))) {
-                bail!("the weights have more than {tasks} policy heads");
-            }
-            (ActorLayout::HeadsOnly, Vec::new(), heads)
+            if shared_trunk { (ActorLayout::SharedTrunk, layers("trunk")?, heads) } else { (ActorLayout::HeadsOnly, Vec::new(), heads) }
         } else if find("policy.0.weight").is_some() {
             if tasks != 1 {
                 bail!("the weights are a single-task policy network (policy.0, policy.1, ...; no trunk), not an actor with {tasks} heads");

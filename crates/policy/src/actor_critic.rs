@@ -101,8 +101,8 @@ impl MultitaskActorCritic {
             candle_core::bail!("actor-critic sizes must be positive, got {config:?}");
         }
         // The trunk's ReLU after its last layer is part of the trunk: build it as
-        // obs → H → H and apply the final ReLU in `features`. Without it the heads start at the
-        // observation and take the trunk's two layers into each head (minus the one they share).
+        // obs → H → H and apply the final ReLU in `features`. Without it every head reads the
+        // observation and has one hidden layer more: DAC's obs → H → H → out.
         let (mut trunk, head_input, head_widths): (_, _, &[usize]) = if shared_trunk {
             let trunk = Mlp::new(rng, &[obs_dim, hidden, hidden], crate::layers::Activation::Relu, dtype, device)?;
             (Some(trunk), hidden, &[hidden])

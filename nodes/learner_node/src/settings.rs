@@ -23,7 +23,7 @@ pub fn param_specs() -> Vec<ParamSpec> {
         ParamSpec::bool(
             "auxiliary_tasks",
             true,
-            "multitask methods: learn the main task's whole list (the paper); false: the main task alone with the same networks (one head on the shared trunk, one discriminator logit; needs scheduler fixed)",
+            "multitask methods: learn the main task's whole list (the paper); false: the main task alone with the same networks (one head, one discriminator logit; needs scheduler fixed)",
         ),
         ParamSpec::string("scheduler", "wrs_hc", "LfGP's intention scheduler (the policy nodes run it; in process, the launch does)")
             .choices(&SchedulerKind::NAMES),
