@@ -1,9 +1,10 @@
 # Laptop-scale Stack, DAC (single task, the task list's total of Stack's expert pairs).
-# The comparison sized for a 2-core machine (one run in at most 1.5 h, two runs at a time:
-# LfGP took 72-89 min, DAC 36-48 min, the BC methods 2-8 min in the final runs). Departures from the paper, each with its reason, are the comments below
-# and the table in docs/experiments/laptop-stack.md. Every method of this family shares the
-# settings two of them share (LfGP and DAC: all but the method; the BC methods: all of theirs).
-# Run: lfgp launch params/laptop/stack_dac.yaml            (the final seeds 1, 2, 3, two at a time)
+# Round 2 of the comparison sized for a 2-core machine (one run in at most 2 h, two runs at a time;
+# round 1's files are in docs/results/2026-12-24-laptop-stack-final/params/). Departures from the
+# paper, each with its reason, are the comments below and the table in
+# docs/experiments/laptop-stack.md. Every method of this family shares the settings two of them
+# share (LfGP and DAC: all but the method, the scheduler and the trunk; the BC methods: all of theirs).
+# Run: lfgp launch params/laptop/stack_dac.yaml            (round 2's final seeds 4, 5, 6, two at a time)
 #      lfgp launch params/laptop/stack_dac.yaml --seeds 0  (the held-out tuning seed)
 /**:
   ros__parameters:
@@ -11,16 +12,18 @@
 launch:
   ros__parameters:
     mode: in_process
-    seeds: [1, 2, 3]
+    seeds: [4, 5, 6]           # round 1's were 1, 2, 3; 0 is the tuning seed, 10 a probe's
 /**/learner:
   ros__parameters:
     method: dac
     scheduler: fixed
     hidden: 64                 # paper 256: the budget (64-unit LfGP updates ~4x faster here)
-    disc_hidden: 64
+    disc_hidden: 128           # paper 256; round 1 had 64: six tasks on one 64-unit discriminator gave LfGP's
+                               # Stack head no Stack reward (probes 4 and 8); DAC gets the same width
     batch_size: 64             # paper 256
     threads: 1                 # at 64 units one thread is as fast as two: two runs at a time
-    total_env_steps: 1000000   # paper 2M: LfGP 72-89 min at 207-263 env steps/s, two runs at a time
+    total_env_steps: 600000    # paper 2M, round 1 1M: LfGP without the trunk runs at 100-150 env steps/s here
+                               # (probe 8: 96 min to 600k), two runs at a time
     buffer_warmup: 10000       # paper 25k, about halved with the budget
     exploration_steps: 25000   # paper 50k, halved with the budget
     updates_per_step: 1.0
@@ -49,4 +52,4 @@ launch:
     expert_extra_final_pairs: 200
     publish_every_updates: 500
     checkpoint_every_updates: 50000
-    out_dir: runs/laptop/stack_dac
+    out_dir: runs/laptop-round2/stack_dac

@@ -320,6 +320,10 @@ fn laptop_files_share_every_setting_their_methods_share() {
     // The settings the tuning trials chose (docs/experiments/laptop-stack.md), for both.
     assert_eq!((lfgp.online.learner.sac.gamma, lfgp.episode_steps, lfgp.online.learner.reward_clip), (0.95, 90, 0.0));
     assert_eq!(lfgp.online.learner.disc_optimizer.lr, 3e-6);
+    // Round 2's changes: a 128-unit discriminator for both online methods, 600 k env steps, and
+    // every task on networks of its own for both multitask methods.
+    assert_eq!((lfgp.online.sizes.disc_hidden, lfgp.total_env_steps), (128, 600_000));
+    assert!(!lfgp.online.sizes.shared_trunk && !mbc.online.sizes.shared_trunk, "LfGP and multitask BC without the trunk");
     assert_eq!(format!("{:?}", mbc.bc), format!("{:?}", bc.bc), "the BC methods differ in more than the method");
     assert_eq!(format!("{:?}", early.bc), format!("{:?}", bc.bc), "the BC methods differ in more than the method");
     assert_eq!(early.bc_patience, 100);
