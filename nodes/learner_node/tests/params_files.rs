@@ -278,7 +278,7 @@ fn one_collection_gives_every_method_its_share() {
 }
 
 /// The laptop-scale family: one file per method of Stack, every setting that two methods share
-/// the same in both (LfGP and DAC all but the method and scheduler, the two BC methods all of
+/// the same in both (LfGP and DAC all but the method, scheduler and trunk, the two BC methods all of
 /// theirs, BC's learning rate the online policy's), the paper's data protocol, and a budget that
 /// fits the family's two hours a run.
 #[test]
