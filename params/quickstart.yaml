@@ -4,7 +4,7 @@
 # clipped rewards, gamma 0.95), DAC with the same settings, and multitask BC on the same bag,
 # evaluates each every 10k env steps (BC: updates) and at the end, and writes
 # runs/quickstart/<method>/{eval.csv,learning_curves.png,eval_table.md} and
-# runs/quickstart/comparison.png. Why each reduction: README, "The quick start: what it reaches".
+# runs/quickstart/comparison.png. Why each reduction: docs/experiments/quickstart.md.
 /**:
   ros__parameters:
     main_task: reach
