@@ -46,7 +46,7 @@ pub struct EvalArgs {
     /// Learner checkpoint directory, run checkpoint directory or actor weight file.
     checkpoint: PathBuf,
     /// Main task (its task list gives the environment's tasks and the heads' meaning); needed
-    /// unless the number of heads tells it (7: insert).
+    /// unless a run checkpoint records it or the number of heads tells it (7: insert).
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(PAPER_MAIN_TASKS.map(Task::name)))]
     main_task: Option<String>,
     /// Method label of the CSV rows (lfgp, dac, multitask_bc, bc, ...); a checkpoint
