@@ -1,4 +1,5 @@
 use super::*;
+use lfgp_core::tasks::MAIN_TASKS;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -111,10 +112,30 @@ fn handcrafted_lists_are_the_reference_lists() {
     assert_eq!(stack_tasks[5], Task::MoveObject);
     let insert_tasks = task_list(Task::Insert);
     assert_eq!(&insert_tasks[2..], &[Task::Insert, Task::Bring, Task::Lift, Task::Reach, Task::MoveObject]);
-    assert!(matches!(
-        AnyScheduler::new(SchedulerKind::WeightedRandomHandcrafted, Task::Lift),
-        Err(SchedulerError::UnsupportedMainTask { kind: "wrs_hc", .. })
-    ));
+}
+
+#[test]
+fn handcrafted_lists_of_the_small_main_tasks_follow_the_stack_pattern() {
+    use Task::*;
+    // Written as task names, so a change of the task lists' order cannot pass unnoticed.
+    let named = |main: Task| -> Vec<Vec<Task>> {
+        let tasks = task_list(main);
+        handcrafted_lists(main).unwrap().iter().map(|list| list.iter().map(|&i| tasks[i]).collect()).collect()
+    };
+    let cycle = |stages: &[Task]| -> Vec<Task> { stages.iter().copied().cycle().take(8).collect() };
+    assert_eq!(named(Lift), [cycle(&[Reach, Lift, OpenGripper]), cycle(&[Lift, OpenGripper]), cycle(&[MoveObject, Lift, OpenGripper])]);
+    assert_eq!(named(Reach), [cycle(&[Reach, OpenGripper]), cycle(&[Lift, Reach, OpenGripper]), cycle(&[MoveObject, Reach, OpenGripper])]);
+    assert_eq!(
+        named(MoveObject),
+        [cycle(&[Reach, Lift, MoveObject, OpenGripper]), cycle(&[Lift, MoveObject, OpenGripper]), cycle(&[MoveObject, OpenGripper])]
+    );
+    // The reference's Stack lists read the same way.
+    assert_eq!(named(Stack)[0], cycle(&[Reach, Lift, Stack, OpenGripper]));
+    // Every main task a run may name has lists now.
+    for main in MAIN_TASKS {
+        let scheduler = AnyScheduler::new(SchedulerKind::WeightedRandomHandcrafted, main).unwrap();
+        assert_eq!(scheduler.kind(), SchedulerKind::WeightedRandomHandcrafted);
+    }
 }
 
 #[test]

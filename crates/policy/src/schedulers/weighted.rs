@@ -68,12 +68,16 @@ impl Scheduler for WeightedRandom {
     }
 }
 
-/// The handcrafted task lists of the reference for `main`, as indices into
-/// [`task_list`]`(main)`; `None` for a main task the reference has none for.
+/// The handcrafted task lists for `main`, as indices into [`task_list`]`(main)`; `None` for a
+/// main task without lists (none is left: every main task has some).
 ///
 /// Stack, Unstack-Stack and Bring (0 = Open, 1 = Close, 2 = main, 3 = Lift, 4 = Reach,
-/// 5 = Move) share five lists; Insert (2 = Insert, 3 = Bring, 4 = Lift, 5 = Reach, 6 = Move)
-/// has seven.
+/// 5 = Move) share the reference's five lists; Insert (2 = Insert, 3 = Bring, 4 = Lift, 5 = Reach,
+/// 6 = Move) has its seven. The reference has none for the small main tasks (lift, reach,
+/// move_object); theirs follow the Stack lists' pattern. Each Stack list is a chain of stages
+/// before Stack (reach → lift, reach → lift → move, lift, none, move), then Stack, then open,
+/// repeated; for a small main task each chain stops before the main task where it holds it, the
+/// main task and open follow, and duplicates are dropped.
 pub fn handcrafted_lists(main: Task) -> Option<Vec<[usize; 8]>> {
     match main {
         Task::Stack | Task::UnstackStack | Task::Bring => Some(vec![
@@ -92,6 +96,12 @@ pub fn handcrafted_lists(main: Task) -> Option<Vec<[usize; 8]>> {
             [3, 2, 0, 3, 2, 0, 3, 2],
             [5, 4, 3, 2, 0, 5, 4, 3],
         ]),
+        // [open, close, lift, reach, move_object]: reach, lift; lift; move, lift.
+        Task::Lift => Some(vec![[3, 2, 0, 3, 2, 0, 3, 2], [2, 0, 2, 0, 2, 0, 2, 0], [4, 2, 0, 4, 2, 0, 4, 2]]),
+        // [open, close, reach, lift, move_object]: reach; lift, reach; move, reach.
+        Task::Reach => Some(vec![[2, 0, 2, 0, 2, 0, 2, 0], [3, 2, 0, 3, 2, 0, 3, 2], [4, 2, 0, 4, 2, 0, 4, 2]]),
+        // [open, close, move_object, lift, reach]: reach, lift, move; lift, move; move.
+        Task::MoveObject => Some(vec![[4, 3, 2, 0, 4, 3, 2, 0], [3, 2, 0, 3, 2, 0, 3, 2], [2, 0, 2, 0, 2, 0, 2, 0]]),
         _ => None,
     }
 }
