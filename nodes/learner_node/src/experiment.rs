@@ -486,9 +486,11 @@ mod tests {
     /// keep changing from step to step.
     #[test]
     fn the_in_process_actor_acts_with_the_current_weights() {
-        for method in ["lfgp", "dac"] {
+        // The quick start has no shared trunk; the paper's files have one.
+        for (method, trunk) in [("lfgp", "false"), ("lfgp", "true"), ("dac", "false")] {
             let scratch = lfgp_test_support::scratch("live-actor");
-            let s = settings(method, scratch.path());
+            let s = settings_with(method, &[("shared_trunk", trunk)], scratch.path());
+            assert_eq!(s.online.sizes.shared_trunk, trunk == "true");
             let experts = experts(if method == "lfgp" { s.tasks.len() } else { 1 });
             let (mut checked, mut last_action, mut changed) = (0, None, 0);
             let mut observe = |step: &ActingStep| -> Result<()> {
@@ -500,7 +502,7 @@ mod tests {
                 assert_eq!(
                     acting,
                     published.mean_action(step.obs, step.head)?,
-                    "{method}: stale weights at {} updates",
+                    "{method} (trunk {trunk}): stale weights at {} updates",
                     step.trainer.updates()
                 );
                 // The same fixed input shows whether the weights moved since the last step.

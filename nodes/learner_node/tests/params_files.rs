@@ -60,7 +60,9 @@ fn every_experiment_file_is_complete_and_valid() {
 fn the_quickstart_file_is_valid() {
     let file = params_dir().join("quickstart.yaml");
     let s = RunSettings::from_params(&resolve(&file, "learner", param_specs())).unwrap();
-    assert_eq!(s.main.name(), "reach");
+    assert_eq!(s.main.name(), "lift");
+    // The settings LfGP shares with DAC (the discriminator) and with multitask BC (the trunk).
+    assert_eq!((s.online.sizes.disc_hidden, s.online.sizes.shared_trunk), (128, false));
     assert!(s.total_env_steps <= 100_000);
     assert_eq!(s.online.learner.reward_clip, 3.0, "the quick start bounds its rewards");
 }

@@ -44,7 +44,7 @@ fn the_quickstart_file_runs_its_three_methods_in_process() {
     let (stdout, stderr) = text(&output);
     assert!(output.status.success(), "{stdout}\n{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
-    assert!(last.starts_with("launch main_task=reach lfgp=") && last.contains(" dac=") && last.contains(" multitask_bc="), "{last}");
+    assert!(last.starts_with("launch main_task=lift lfgp=") && last.contains(" dac=") && last.contains(" multitask_bc="), "{last}");
     for (method, tasks) in [("lfgp", 5), ("dac", 1), ("multitask_bc", 5)] {
         let csv = std::fs::read_to_string(out.join(method).join("eval.csv")).unwrap();
         // Two evaluations (200 and 400) of every task the method learns (DAC: the main task),
@@ -112,33 +112,31 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
     let (stdout, stderr) = text(&output);
     assert!(output.status.success(), "{stdout}\n{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
-    assert!(last.starts_with("launch seeds=1,2 failed=0 ") && last.contains("reach:lfgp_wrs=") && last.contains("(n=2)"), "{last}");
+    assert!(last.starts_with("launch seeds=1,2 failed=0 ") && last.contains("lift:lfgp=") && last.contains("(n=2)"), "{last}");
     for seed in [1, 2] {
         let dir = out.join(format!("seed_{seed}"));
-        // The quick start's LfGP acts with the wrs scheduler: its runs are labelled as
-        // params/<task>_lfgp_wrs.yaml's would be.
-        for (method, label) in [("lfgp", "lfgp_wrs"), ("dac", "dac"), ("multitask_bc", "multitask_bc")] {
+        // The quick start's LfGP acts with the wrs_hc scheduler: its runs are labelled as
+        // params/<task>_lfgp.yaml's would be.
+        for (method, label) in [("lfgp", "lfgp"), ("dac", "dac"), ("multitask_bc", "multitask_bc")] {
             let info: serde_json::Value =
                 serde_json::from_str(&std::fs::read_to_string(dir.join(method).join("run.json")).unwrap()).unwrap();
             assert_eq!((info["seed"].as_u64(), info["method"].as_str()), (Some(seed), Some(label)));
             assert!(dir.join(method).join("eval.csv").is_file());
         }
         assert!(dir.join("expert_bag/metadata.yaml").is_file());
-        assert!(std::fs::read_to_string(dir.join("launch.log")).unwrap().contains("launch main_task=reach"));
+        assert!(std::fs::read_to_string(dir.join("launch.log")).unwrap().contains("launch main_task=lift"));
     }
     let bag = |seed: u64| lfgp_bags::read_expert_buffers(&[out.join(format!("seed_{seed}/expert_bag"))]).unwrap();
-    assert_ne!(bag(1).task("reach").unwrap().actions, bag(2).task("reach").unwrap().actions, "each seed collects its own data");
+    assert_ne!(bag(1).task("lift").unwrap().actions, bag(2).task("lift").unwrap().actions, "each seed collects its own data");
     let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let lines: Vec<&str> = summary.lines().collect();
     assert_eq!(lines[0], "main_task,method,seed,env_steps,updates,success_rate");
     assert_eq!(lines.len(), 1 + 6, "three methods × two seeds: {summary}");
     assert!(
-        lines[1].starts_with("reach,dac,1,400,")
-            && lines[3].starts_with("reach,lfgp_wrs,1,400,")
-            && lines[5].starts_with("reach,multitask_bc,1,"),
+        lines[1].starts_with("lift,dac,1,400,") && lines[3].starts_with("lift,lfgp,1,400,") && lines[5].starts_with("lift,multitask_bc,1,"),
         "{summary}"
     );
-    assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("| reach | lfgp_wrs | 1, 2 | "));
+    assert!(std::fs::read_to_string(out.join("summary.md")).unwrap().contains("| lift | lfgp | 1, 2 | "));
     assert!(out.join("figure4.png").is_file());
     // The report command alone, on the same directory, into another.
     let again = scratch.join("again");
@@ -160,5 +158,5 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
     let output = wait_bounded(child, Duration::from_secs(600), "lfgp launch --seeds 2, again");
     assert!(output.status.success(), "{}", text(&output).1);
     let after = log(2);
-    assert!(after.starts_with(&before) && after.matches("launch main_task=reach").count() == 2, "{after}");
+    assert!(after.starts_with(&before) && after.matches("launch main_task=lift").count() == 2, "{after}");
 }
