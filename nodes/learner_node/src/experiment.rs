@@ -424,12 +424,8 @@ mod tests {
     use lfgp_learner::replay::{ExpertBuffer, ReplayBuffer};
     use lfgp_runtime::{NodeIdentity, Params, RosArgs};
 
-    /// The quick start's settings, shrunk to a run of a few hundred steps with tiny networks.
-    fn settings(method: &str, out: &std::path::Path) -> RunSettings {
-        settings_with(method, &[], out)
-    }
-
-    /// [`settings`] with more learner parameters set.
+    /// The quick start's settings, shrunk to a run of a few hundred steps with tiny networks, with
+    /// `more` learner parameters set.
     fn settings_with(method: &str, more: &[(&str, &str)], out: &std::path::Path) -> RunSettings {
         let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../params/quickstart.yaml");
         let mut argv = vec!["--ros-args".to_string(), "--params-file".into(), file.display().to_string()];
