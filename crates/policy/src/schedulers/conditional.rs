@@ -76,8 +76,11 @@ pub struct ConditionalWeighted {
 impl ConditionalWeighted {
     /// The scheduler with the reference tables of `main` (see [`conditional_tables`]).
     pub fn new(main: Task) -> Result<ConditionalWeighted, SchedulerError> {
-        let (tasks, (reset_probabilities, conditional)) = conditional_tables(main)
-            .ok_or_else(|| SchedulerError::UnsupportedMainTask { kind: "conditional", main: main.name().to_string() })?;
+        let (tasks, (reset_probabilities, conditional)) = conditional_tables(main).ok_or_else(|| SchedulerError::UnsupportedMainTask {
+            kind: "conditional",
+            main: main.name().to_string(),
+            supported: "stack, unstack_stack, bring and insert",
+        })?;
         Ok(ConditionalWeighted { tasks, reset_probabilities, conditional, history: Vec::new() })
     }
 

@@ -65,13 +65,15 @@ pub enum SchedulerError {
     /// A scheduler name that is none of [`SchedulerKind::NAMES`].
     #[error("unknown scheduler {0:?}; expected one of: wrs, wrs_hc, learned, conditional, fixed, recycle")]
     UnknownKind(String),
-    /// The reference has no handcrafted lists or conditional table for this main task.
-    #[error("the {kind} scheduler has no reference tables for main task {main}; it supports stack, unstack_stack, bring and insert")]
+    /// The scheduler has no handcrafted lists or conditional table for this task.
+    #[error("the {kind} scheduler has no tables for main task {main}; it supports {supported}")]
     UnsupportedMainTask {
         /// Scheduler name.
         kind: &'static str,
         /// The main task asked for.
         main: String,
+        /// The main tasks it has tables for, in words.
+        supported: &'static str,
     },
     /// More decisions in one episode than the scheduler's history or lists hold.
     #[error("decision {decision} in one episode: at most {max} per episode (call begin_episode first)")]

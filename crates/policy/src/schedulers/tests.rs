@@ -131,11 +131,17 @@ fn handcrafted_lists_of_the_small_main_tasks_follow_the_stack_pattern() {
     );
     // The reference's Stack lists read the same way.
     assert_eq!(named(Stack)[0], cycle(&[Reach, Lift, Stack, OpenGripper]));
-    // Every main task a run may name has lists now.
+    // Every main task a run may name has lists now; an auxiliary task still has none, and the
+    // conditional scheduler's tables stay the reference's four, as its error says.
     for main in MAIN_TASKS {
         let scheduler = AnyScheduler::new(SchedulerKind::WeightedRandomHandcrafted, main).unwrap();
         assert_eq!(scheduler.kind(), SchedulerKind::WeightedRandomHandcrafted);
     }
+    let err = AnyScheduler::new(SchedulerKind::WeightedRandomHandcrafted, OpenGripper).unwrap_err();
+    assert!(matches!(err, SchedulerError::UnsupportedMainTask { kind: "wrs_hc", .. }), "{err}");
+    assert!(err.to_string().contains("every main task"), "{err}");
+    let err = AnyScheduler::new(SchedulerKind::Conditional, Lift).unwrap_err();
+    assert!(err.to_string().contains("main task lift; it supports stack, unstack_stack, bring and insert"), "{err}");
 }
 
 #[test]

@@ -123,8 +123,11 @@ pub struct WeightedRandomHandcrafted {
 impl WeightedRandomHandcrafted {
     /// The scheduler for `main`'s task list; main tasks without reference lists are refused.
     pub fn new(main: Task) -> Result<WeightedRandomHandcrafted, SchedulerError> {
-        let lists =
-            handcrafted_lists(main).ok_or_else(|| SchedulerError::UnsupportedMainTask { kind: "wrs_hc", main: main.name().to_string() })?;
+        let lists = handcrafted_lists(main).ok_or_else(|| SchedulerError::UnsupportedMainTask {
+            kind: "wrs_hc",
+            main: main.name().to_string(),
+            supported: "every main task",
+        })?;
         let tasks = task_list(main);
         let probabilities = weighted_probabilities(tasks.len())?;
         Ok(WeightedRandomHandcrafted { tasks, probabilities, lists, following: None, history: Vec::new() })
