@@ -11,7 +11,7 @@
 launch:
   ros__parameters:
     mode: in_process
-    methods: [lfgp, dac, multitask_bc]   # one after the other, same expert bag; DAC reads the main task's single-task share
+    methods: [lfgp, dac, multitask_bc]   # two at a time on two cores, same expert bag; DAC reads the main task's single-task share
 /**/learner:
   ros__parameters:
     method: lfgp

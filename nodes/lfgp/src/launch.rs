@@ -51,7 +51,7 @@ pub fn launch_specs() -> Vec<ParamSpec> {
         ParamSpec::string_array(
             "methods",
             &[],
-            "in_process mode: train these methods one after the other on the same expert data, each into out_dir/<method>, and draw out_dir/comparison.png (empty: the learner's method into out_dir)",
+            "in_process mode: train these methods on the same expert data, each into out_dir/<method> (parallel_runs at a time), and draw out_dir/comparison.png (empty: the learner's method into out_dir)",
         ),
         ParamSpec::bool(
             "pin_actors",
@@ -69,7 +69,7 @@ pub fn launch_specs() -> Vec<ParamSpec> {
         ParamSpec::int(
             "parallel_runs",
             0,
-            "with seeds: runs at once (0: in process as many as the CPUs hold runs of the learner's threads, processes mode one)",
+            "runs at once: with seeds, seeds (each seed's methods then share what is left); without, the methods of a methods list (0: in process as many as the CPUs hold runs of the learner's threads, processes mode one)",
         )
         .range(0.0, 256.0),
     ]
@@ -136,7 +136,10 @@ pub fn run(mut args: LaunchArgs, ros_args: RosArgs) -> Result<ExitCode> {
     }
     let methods = launch.string_array("methods");
     match mode.as_str() {
-        "in_process" if !methods.is_empty() => several(&args, &settings, &methods, &ros_args),
+        "in_process" if !methods.is_empty() => {
+            let lanes = crate::launch_seeds::parallel_runs(launch.int("parallel_runs"), &mode, settings.threads, methods.len());
+            several(&args, &settings, &methods, &ros_args, lanes)
+        }
         "in_process" => in_process(&settings),
         "processes" => processes(&args, &settings, &launch, &ros_args),
         other => bail!("--mode must be in_process or processes, not {other:?}"),
@@ -159,39 +162,70 @@ fn in_process(s: &RunSettings) -> Result<ExitCode> {
     finish(s, &recorder, &summary, collected, started)
 }
 
-/// Several methods in process, one after the other, on one expert bag.
-fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: &RosArgs) -> Result<ExitCode> {
+/// What one method of a methods file left for the comparison.
+struct MethodRun {
+    /// Its main-task rows of eval.csv, for comparison.png.
+    main_rows: Vec<lfgp_learner::evaluation::EvalRow>,
+    /// `<method>=<final main-task success>` for the last line.
+    field: String,
+    /// Stopped by a signal before the end.
+    stopped: bool,
+}
+
+/// Several methods in process on one expert bag, `lanes` at a time (each method one run on its
+/// own threads, taken in the file's order as lanes come free), then comparison.png and one line
+/// with every method's final main-task success in the file's order. Every run reads only its
+/// own settings and seed, so its results do not depend on what runs beside it.
+fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: &RosArgs, lanes: usize) -> Result<ExitCode> {
     let stop = lfgp_teleop_expert::cli::stop_on_signals()?;
     let started = Instant::now();
     let bags = lfgp_learner_node::experts::expert_bags(base, &stop)?;
     let collected = started.elapsed().as_secs_f64();
-    let mut main_rows = Vec::new();
-    let mut lines = Vec::new();
-    for method in methods {
-        let mut extra = ros_args.clone();
-        extra.params.push(lfgp_runtime::args::ParamSource::Override { node: None, name: "method".into(), value: method.clone() });
-        let learner = section(args.file.as_deref().expect("resolved in run"), "learner", param_specs(), &extra)?;
-        let mut s = RunSettings::from_params(&learner)?;
-        s.out_dir = base.out_dir.join(method);
-        s.expert_bags = bags.clone();
-        lfgp_learner_node::node::set_update_threads(s.threads);
-        let experts = lfgp_learner_node::experts::load_expert_buffers(&s, &bags)?;
-        let method_started = Instant::now();
-        let mut recorder = Recorder::new(&s)?;
-        let summary = if s.method.online() {
-            experiment::run_online(&s, experts, &mut recorder, &stop)?
-        } else {
-            experiment::run_bc(&s, experts, &mut recorder)?
-        };
-        finish(&s, &recorder, &summary, 0.0, method_started)?;
-        let rows = lfgp_learner::evaluation::read_csv(&s.out_dir.join(lfgp_learner_node::report::EVAL_CSV)).unwrap_or_default();
-        main_rows.extend(rows.into_iter().filter(|r| r.task == s.main));
-        let rate =
-            recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
-        lines.push(format!("{}={}", s.method.name(), rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into())));
-        if summary.stopped {
-            break;
+    let file = args.file.as_deref().expect("resolved in run");
+    let settings = methods
+        .iter()
+        .map(|method| {
+            let mut extra = ros_args.clone();
+            extra.params.push(lfgp_runtime::args::ParamSource::Override { node: None, name: "method".into(), value: method.clone() });
+            let mut s = RunSettings::from_params(&section(file, "learner", param_specs(), &extra)?)?;
+            s.out_dir = base.out_dir.join(method);
+            s.expert_bags = bags.clone();
+            Ok(s)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    // candle reads its thread counts from the environment once, process-wide: set them before
+    // the runs' threads exist. Methods asking for different counts run one at a time.
+    lfgp_learner_node::node::set_update_threads(settings[0].threads);
+    let lanes = if settings.iter().all(|s| s.threads == settings[0].threads) { lanes.clamp(1, settings.len()) } else { 1 };
+    if lanes > 1 {
+        log::info!("{} methods, {lanes} at a time", settings.len());
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let outcomes: Vec<std::sync::Mutex<Option<Result<MethodRun>>>> = settings.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..lanes {
+            scope.spawn(|| {
+                use std::sync::atomic::Ordering::Relaxed;
+                // A stop or a failed run ends the experiment: no further method starts.
+                while !halt.load(Relaxed) && !stop.load(Relaxed) {
+                    let i = next.fetch_add(1, Relaxed);
+                    let Some(s) = settings.get(i) else { break };
+                    let outcome = run_method(s, &bags, &stop);
+                    if outcome.as_ref().map_or(true, |r| r.stopped) {
+                        halt.store(true, Relaxed);
+                    }
+                    *outcomes[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
+                }
+            });
         }
+    });
+    let mut main_rows = Vec::new();
+    let mut fields = Vec::new();
+    for outcome in outcomes.into_iter().filter_map(|o| o.into_inner().unwrap_or_else(|e| e.into_inner())) {
+        let run = outcome?;
+        main_rows.extend(run.main_rows);
+        fields.push(run.field);
     }
     if !main_rows.is_empty() {
         let path = base.out_dir.join("comparison.png");
@@ -201,10 +235,31 @@ fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: 
     println!(
         "launch main_task={} {} collect_s={collected:.1} total_s={:.1}",
         base.main.name(),
-        lines.join(" "),
+        fields.join(" "),
         started.elapsed().as_secs_f64()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// One method of a methods file: its run into its own out_dir, its summary line, and what the
+/// comparison takes from it.
+fn run_method(s: &RunSettings, bags: &[PathBuf], stop: &std::sync::Arc<std::sync::atomic::AtomicBool>) -> Result<MethodRun> {
+    let experts = lfgp_learner_node::experts::load_expert_buffers(s, bags)?;
+    let method_started = Instant::now();
+    let mut recorder = Recorder::new(s)?;
+    let summary = if s.method.online() {
+        experiment::run_online(s, experts, &mut recorder, stop)?
+    } else {
+        experiment::run_bc(s, experts, &mut recorder)?
+    };
+    finish(s, &recorder, &summary, 0.0, method_started)?;
+    let rows = lfgp_learner::evaluation::read_csv(&s.out_dir.join(lfgp_learner_node::report::EVAL_CSV)).unwrap_or_default();
+    let rate = recorder.last().and_then(|p| p.tasks.iter().position(|t| t == s.main.name()).and_then(|i| p.success_rate.get(i).copied()));
+    Ok(MethodRun {
+        main_rows: rows.into_iter().filter(|r| r.task == s.main).collect(),
+        field: format!("{}={}", s.method.name(), rate.map(|r| format!("{r:.3}")).unwrap_or_else(|| "none".into())),
+        stopped: summary.stopped,
+    })
 }
 
 fn finish(s: &RunSettings, recorder: &Recorder, summary: &RunSummary, collected: f64, started: Instant) -> Result<ExitCode> {

@@ -4,7 +4,8 @@
 //! `methods` file), its output in `<out_dir>/seed_<k>/launch.log`. In process, as many run at
 //! once as the CPUs hold runs of `threads` update threads (two at a time on two cores, where a
 //! single run leaves one core idle); in processes mode one at a time, each being several
-//! processes already. When all have finished, `lfgp report` of them writes figure4.png,
+//! processes already. A seed's methods share the CPUs the seeds leave it (`parallel_runs` of
+//! its child: one each when two seeds run at once on two cores). When all have finished, `lfgp report` of them writes figure4.png,
 //! summary.csv and summary.md into out_dir.
 
 use crate::report::{find_runs, write_report};
@@ -57,6 +58,8 @@ pub fn run_seeds(file: &Path, mode: &str, base: &RunSettings, seeds: &[u64], par
     let stop = lfgp_teleop_expert::cli::stop_on_signals()?;
     let started = Instant::now();
     log::info!("{} seeds of {} ({} at a time) into {}", seeds.len(), file.display(), parallel, base.out_dir.display());
+    // The CPUs left to each seed for its methods (a methods file runs them side by side).
+    let methods_at_once = (parallel_runs(0, mode, base.threads, usize::MAX) / parallel.max(1)).max(1);
     let mut queue: std::collections::VecDeque<u64> = seeds.iter().copied().collect();
     let mut running: Vec<Running> = Vec::new();
     let mut failed: Vec<u64> = Vec::new();
@@ -95,6 +98,7 @@ pub fn run_seeds(file: &Path, mode: &str, base: &RunSettings, seeds: &[u64], par
                 .arg("--ros-args")
                 .args(ros_args.param_args())
                 .args(["-p", &format!("seed:={seed}"), "-p", "launch:seeds:=[]"])
+                .args(["-p", &format!("launch:parallel_runs:={methods_at_once}")])
                 .stdout(Stdio::from(out.try_clone()?))
                 .stderr(Stdio::from(out))
                 .spawn()

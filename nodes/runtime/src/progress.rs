@@ -6,19 +6,23 @@
 //! writes), so nothing is lost. When stderr is not a terminal (a log file, CI, a launch child),
 //! a bar would only be noise, so the same facts come as one log line every `period` instead.
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal as _;
-use std::sync::Mutex;
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-/// The bar the logger suspends while it writes (at most one at a time).
-static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);
+/// Every bar of the process, drawn together on stderr: runs side by side (the methods of an
+/// `lfgp launch` methods file) each have their own line. Created with the first bar.
+static BARS: OnceLock<MultiProgress> = OnceLock::new();
 
-/// Runs `write` with the active bar (if any) cleared, so a log line does not tear it.
+fn bars() -> &'static MultiProgress {
+    BARS.get_or_init(|| MultiProgress::with_draw_target(ProgressDrawTarget::stderr_with_hz(4)))
+}
+
+/// Runs `write` with the bars (if any) cleared, so a log line does not tear them.
 pub(crate) fn around_bar(write: impl FnOnce()) {
-    let active = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).clone();
-    match active {
-        Some(bar) => bar.suspend(write),
+    match BARS.get() {
+        Some(bars) => bars.suspend(write),
         None => write(),
     }
 }
@@ -45,11 +49,10 @@ impl Progress {
 
     fn with_target(what: &str, unit: &str, total: u64, draw: bool) -> Progress {
         let bar = draw.then(|| {
-            let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr_with_hz(4));
+            let bar = bars().add(ProgressBar::new(total));
             let template = format!("{{spinner}} {what} [{{elapsed_precise}}] {{wide_bar}} {{human_pos}}/{{human_len}} {unit} ({{per_sec}}, ETA {{eta}}) {{msg}}");
             bar.set_style(ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
             bar.enable_steady_tick(Duration::from_millis(250));
-            *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(bar.clone());
             bar
         });
         let now = Instant::now();
@@ -129,12 +132,14 @@ impl Progress {
         format!("{} {}/{} ({rate:.0}/s){message}", self.what, self.position, self.total)
     }
 
-    /// Ends the bar (left on screen with its last message).
+    /// Ends the bar: it leaves the bars being drawn, and its last state stays on screen as a
+    /// line above them.
     pub fn finish(&mut self) {
         if let Some(bar) = self.bar.take() {
             bar.finish();
-            // Bars do not nest (one run, one bar), so the finished bar is the active one.
-            *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = None;
+            let bars = bars();
+            bars.remove(&bar);
+            let _ = bars.println(self.line());
         }
     }
 }
@@ -216,15 +221,20 @@ mod tests {
     }
 
     #[test]
-    fn a_finished_bar_is_no_longer_suspended_by_the_logger() {
-        let mut p = Progress::with_target("updates", "updates", 10, true);
-        assert!(p.draws_bar());
-        assert!(ACTIVE.lock().unwrap().is_some());
-        p.set(5, || "half".into());
-        p.finish();
-        assert!(ACTIVE.lock().unwrap().is_none());
-        let mut wrote = false;
-        around_bar(|| wrote = true);
-        assert!(wrote);
+    fn bars_of_runs_side_by_side_are_drawn_together_and_leave_when_finished() {
+        let mut a = Progress::with_target("lfgp env steps", "steps", 10, true);
+        let mut b = Progress::with_target("dac env steps", "steps", 10, true);
+        assert!(a.draws_bar() && b.draws_bar());
+        a.set(5, || "half".into());
+        b.set(2, || "a fifth".into());
+        let mut wrote = 0;
+        around_bar(|| wrote += 1);
+        a.finish();
+        assert!(!a.draws_bar() && b.draws_bar(), "finishing one bar leaves the other");
+        around_bar(|| wrote += 1);
+        b.finish();
+        assert!(!b.draws_bar());
+        around_bar(|| wrote += 1);
+        assert_eq!(wrote, 3, "the logger writes with bars on screen and without");
     }
 }

@@ -32,17 +32,26 @@ const TINY: [&str; 24] = [
     "batch_size:=16",
 ];
 
+/// The quick start's three methods on one bag, two at a time and then one at a time: the same
+/// files either way, byte for byte (each run depends only on its own settings and seed).
 #[test]
 fn the_quickstart_file_runs_its_three_methods_in_process() {
     let scratch = Scratch::new("launch-in-process");
-    let out = scratch.join("run");
     let file = workspace().join("params/quickstart.yaml");
-    let mut args = vec!["launch".to_string(), file.display().to_string(), "--out".into(), out.display().to_string(), "--ros-args".into()];
-    args.extend(TINY.iter().map(|s| s.to_string()));
-    let child = lfgp(0, &args.iter().map(String::as_str).collect::<Vec<_>>()).spawn().unwrap();
-    let output = wait_bounded(child, Duration::from_secs(600), "lfgp launch");
-    let (stdout, stderr) = text(&output);
-    assert!(output.status.success(), "{stdout}\n{stderr}");
+    let run = |dir: &str, at_once: u32| {
+        let out = scratch.join(dir);
+        let mut args =
+            vec!["launch".to_string(), file.display().to_string(), "--out".into(), out.display().to_string(), "--ros-args".into()];
+        args.extend(TINY.iter().map(|s| s.to_string()));
+        args.extend(["-p".to_string(), format!("launch:parallel_runs:={at_once}")]);
+        let child = lfgp(0, &args.iter().map(String::as_str).collect::<Vec<_>>()).spawn().unwrap();
+        let output = wait_bounded(child, Duration::from_secs(600), "lfgp launch");
+        let (stdout, stderr) = text(&output);
+        assert!(output.status.success(), "{stdout}\n{stderr}");
+        (out, stdout, stderr)
+    };
+    let (out, stdout, stderr) = run("side-by-side", 2);
+    assert!(stderr.contains("3 methods, 2 at a time"), "{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
     assert!(last.starts_with("launch main_task=lift lfgp=") && last.contains(" dac=") && last.contains(" multitask_bc="), "{last}");
     for (method, tasks) in [("lfgp", 5), ("dac", 1), ("multitask_bc", 5)] {
@@ -57,6 +66,18 @@ fn the_quickstart_file_runs_its_three_methods_in_process() {
     assert!(out.join("comparison.png").is_file());
     assert!(out.join("expert_bag/metadata.yaml").is_file());
     assert!(out.join("lfgp/checkpoint/trainer.json").is_file());
+
+    let (alone, alone_stdout, alone_stderr) = run("one-at-a-time", 1);
+    assert!(!alone_stderr.contains("at a time"), "{alone_stderr}");
+    let fields =
+        |line: &str| line.split(' ').filter(|f| !f.starts_with("collect_s=") && !f.starts_with("total_s=")).collect::<Vec<_>>().join(" ");
+    assert_eq!(fields(alone_stdout.lines().last().unwrap_or_default()), fields(last));
+    for method in ["lfgp", "dac", "multitask_bc"] {
+        for f in ["eval.csv", "actor.safetensors"] {
+            let (a, b) = (std::fs::read(out.join(method).join(f)).unwrap(), std::fs::read(alone.join(method).join(f)).unwrap());
+            assert!(a == b, "{method}/{f} differs between the methods run side by side and one at a time");
+        }
+    }
 }
 
 #[test]
