@@ -177,6 +177,14 @@ struct MethodRun {
 /// with every method's final main-task success in the file's order. Every run reads only its
 /// own settings and seed, so its results do not depend on what runs beside it.
 fn several(args: &LaunchArgs, base: &RunSettings, methods: &[String], ros_args: &RosArgs, lanes: usize) -> Result<ExitCode> {
+    // Each method writes out_dir/<method>: a method named twice would write one directory twice.
+    if let Some((i, m)) = methods.iter().enumerate().find(|(i, m)| methods[..*i].contains(m)) {
+        bail!(
+            "the launch section's methods name {m} twice (entries {} and {}): each method runs once, into out_dir/{m}",
+            methods.iter().position(|x| x == m).unwrap_or(0) + 1,
+            i + 1
+        );
+    }
     let stop = lfgp_teleop_expert::cli::stop_on_signals()?;
     let started = Instant::now();
     let bags = lfgp_learner_node::experts::expert_bags(base, &stop)?;

@@ -80,6 +80,22 @@ fn the_quickstart_file_runs_its_three_methods_in_process() {
     }
 }
 
+/// A methods list naming a method twice is refused before anything runs: both would write
+/// out_dir/<method>.
+#[test]
+fn a_methods_list_naming_a_method_twice_is_refused() {
+    let scratch = Scratch::new("launch-methods-twice");
+    let out = scratch.join("run");
+    let file = scratch.join("twice.yaml");
+    std::fs::write(&file, "launch:\n  ros__parameters:\n    methods: [dac, multitask_bc, dac]\n").unwrap();
+    let args = ["launch", file.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let output = wait_bounded(lfgp(0, &args).spawn().unwrap(), Duration::from_secs(60), "lfgp launch");
+    let (stdout, stderr) = text(&output);
+    assert!(!output.status.success(), "{stdout}\n{stderr}");
+    assert!(stderr.contains("methods name dac twice (entries 1 and 3)"), "{stderr}");
+    assert!(!out.join("expert_bag").exists(), "nothing was collected");
+}
+
 #[test]
 fn an_experiment_runs_as_separate_processes_with_two_actors() {
     let scratch = Scratch::new("launch-processes");
