@@ -161,7 +161,17 @@ fn seeds_run_in_their_own_directories_and_are_reported_together() {
             assert!(dir.join(method).join("eval.csv").is_file());
         }
         assert!(dir.join("expert_bag/metadata.yaml").is_file());
-        assert!(std::fs::read_to_string(dir.join("launch.log")).unwrap().contains("launch main_task=lift"));
+        let log = std::fs::read_to_string(dir.join("launch.log")).unwrap();
+        assert!(log.contains("launch main_task=lift"));
+        // The two seeds at once take the CPUs' lanes (one per CPU at one update thread); each
+        // seed's three methods share what is left.
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let methods_at_once = (cpus / 2).clamp(1, 3);
+        if methods_at_once > 1 {
+            assert!(log.contains(&format!("3 methods, {methods_at_once} at a time")), "{log}");
+        } else {
+            assert!(!log.contains("at a time"), "two seeds fill {cpus} CPUs: {log}");
+        }
     }
     let bag = |seed: u64| lfgp_bags::read_expert_buffers(&[out.join(format!("seed_{seed}/expert_bag"))]).unwrap();
     assert_ne!(bag(1).task("lift").unwrap().actions, bag(2).task("lift").unwrap().actions, "each seed collects its own data");
