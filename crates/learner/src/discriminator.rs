@@ -267,7 +267,7 @@ fn add_column_sums<T: HostFloat>(dst: &mut [T], x: &[T]) {
 }
 
 /// The logistic function, without overflow for large |x|.
-fn sigmoid<T: HostFloat>(x: T) -> T {
+pub(crate) fn sigmoid<T: HostFloat>(x: T) -> T {
     if x >= T::zero() {
         T::one() / (T::one() + (-x).exp())
     } else {
@@ -277,7 +277,7 @@ fn sigmoid<T: HostFloat>(x: T) -> T {
 }
 
 /// `log(1 + eˣ)` as [`softplus`] computes it.
-fn softplus_scalar<T: HostFloat>(x: T) -> T {
+pub(crate) fn softplus_scalar<T: HostFloat>(x: T) -> T {
     let relu = if x > T::zero() { x } else { T::zero() };
     relu + ((-x.abs()).exp() + T::one()).ln()
 }

@@ -5,7 +5,9 @@
 //!   step, rewards = raw logits of the stepped discriminator, SAC-X step) and exact checkpoints
 //!   ([`Learner::save`], [`Learner::load`], [`Learner::restore`]).
 //! - [`SacState`]: the SAC-X intention update of the original code for any
-//!   [`lfgp_policy::ActorCritic`].
+//!   [`lfgp_policy::ActorCritic`]; on the CPU its losses and gradients come from one fused host
+//!   pass over the networks' storage (`sac_host`, checked against the autograd path), elsewhere
+//!   from candle's autograd.
 //! - [`Discriminator`]: the multitask tanh discriminator, BCE in softplus form and the two-sided
 //!   per-element gradient penalty with an analytic input gradient.
 //! - [`Adam`], [`polyak_update`]: the optimizer (coupled or decoupled weight decay, per-group
@@ -35,6 +37,7 @@ mod error;
 mod learner;
 mod optimizer;
 mod sac;
+mod sac_host;
 
 pub use checkpoint::{CheckpointState, STATE_FILE, TENSORS_FILE};
 pub use discriminator::{Discriminator, DiscriminatorConfig, DiscriminatorGrads, DiscriminatorLoss};

@@ -13,12 +13,18 @@
 //! ```
 //! The critic steps first; the policy and α losses are then built on the stepped critic.
 //! Each group is clipped to gradient norm 10 separately.
+//!
+//! [`critic_loss`] and [`actor_losses`] build these losses as candle tensors for autograd (the
+//! path of CUDA and the reference the tests hold everything to). On the CPU (f32, f64)
+//! [`SacState::update`] takes the same losses and gradients from the fused host pass of
+//! `crate::sac_host` instead, which forms them without a graph.
 
 use crate::error::{LearnerError, Result};
-use crate::optimizer::{Adam, AdamConfig, polyak_update};
+use crate::optimizer::{Adam, AdamConfig, StepReport, polyak_update};
 use crate::parallel;
+use crate::sac_host;
 use candle_core::{DType, Device, Tensor, Var};
-use lfgp_policy::{ActorCritic, Noise, Weights};
+use lfgp_policy::{ActorCritic, HostFloat, Noise, Weights};
 
 /// SAC hyperparameters; `Default` is LfGP's (`run_lfgp.py`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -171,10 +177,16 @@ impl SacState {
         noise: &mut Noise,
         threads: usize,
     ) -> Result<SacMetrics> {
+        check_batch(model, batch, Some(rewards))?;
+        if sac_host::applies(model.layer_tensors().as_ref(), &batch.obs) {
+            return match batch.obs.dtype() {
+                DType::F32 => self.update_on_host::<f32, M>(model, batch, rewards, noise, threads),
+                _ => self.update_on_host::<f64, M>(model, batch, rewards, noise, threads),
+            };
+        }
         let t = model.tasks();
         let n = batch.rows();
         let a_dim = model.action_dim();
-        check_batch(model, batch, Some(rewards))?;
         let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
         let cfg = self.config;
         let alpha = self.log_alpha.as_tensor().exp()?.detach().reshape((t, 1))?;
@@ -222,20 +234,96 @@ impl SacState {
         self.alpha_opt.step_named(&parallel::summed_grads(self.alpha_opt.params(), &stores)?)?;
         drop(stores);
 
-        polyak_update(&model.target_pairs(), cfg.tau)?;
+        let sums = LossSums { critic_loss, q_sum, policy_loss, alpha_loss, log_prob_sum };
+        self.finish(model, sums, t * n, critic_step, policy_step)
+    }
 
-        let rows = (t * n) as f64;
+    /// Polyak averaging of the targets, then the metrics of an update over `rows` (task, row) pairs.
+    fn finish<M: ActorCritic>(&self, model: &M, sums: LossSums, rows: usize, critic: StepReport, policy: StepReport) -> Result<SacMetrics> {
+        polyak_update(&model.target_pairs(), self.config.tau)?;
+        let rows = rows as f64;
         Ok(SacMetrics {
-            critic_loss,
-            policy_loss,
-            alpha_loss,
+            critic_loss: sums.critic_loss,
+            policy_loss: sums.policy_loss,
+            alpha_loss: sums.alpha_loss,
             alpha_mean: scalar(&self.log_alpha.as_tensor().exp()?.mean_all()?)?,
-            log_prob_mean: log_prob_sum / rows,
-            q_mean: q_sum / rows,
-            critic_grad_norm: critic_step.grad_norm,
-            policy_grad_norm: policy_step.grad_norm,
+            log_prob_mean: sums.log_prob_sum / rows,
+            q_mean: sums.q_sum / rows,
+            critic_grad_norm: critic.grad_norm,
+            policy_grad_norm: policy.grad_norm,
         })
     }
+
+    /// [`SacState::update`] on the CPU: the same losses, gradients and steps from the fused host
+    /// pass ([`crate::sac_host`]), the row parts on their own threads as in the autograd path.
+    fn update_on_host<T: HostFloat, M: ActorCritic + Sync>(
+        &mut self,
+        model: &M,
+        batch: &SacBatch,
+        rewards: &Tensor,
+        noise: &mut Noise,
+        threads: usize,
+    ) -> Result<SacMetrics> {
+        let nets = model.layer_tensors().ok_or_else(|| LearnerError::Config("these networks have no layer form".into()))?;
+        let (t, n, a_dim) = (model.tasks(), batch.rows(), model.action_dim());
+        let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
+        let cfg = self.config;
+        let parts = parallel::row_parts(n, threads);
+        let host = sac_host::HostBatch::<T>::new(batch, rewards, t)?;
+        let alpha: Vec<T> = sac_host::host_values(&self.log_alpha.as_tensor().exp()?)?;
+
+        let eps_next: Vec<T> = sac_host::host_values(&noise.normal((t, n, a_dim), dtype, &device)?)?;
+        let critic = {
+            let borrowed = sac_host::borrow(&nets, true)?;
+            let slices = borrowed.slices::<T>()?;
+            let (online, target) = sac_host::host_nets(&nets, &slices, true);
+            let target = target.ok_or_else(|| LearnerError::Config("no target networks".into()))?;
+            parallel::run_parts(parts.len(), |i| {
+                let eps = host.part_noise(&eps_next, parts[i]);
+                sac_host::critic_part(&online, &target, &host.part_rows(parts[i], &eps), &alpha, cfg.gamma, n)
+            })?
+        };
+        let (critic_loss, q_sum) = critic.iter().fold((0.0, 0.0), |(l, q), c| (l + c.loss, q + c.q1_sum));
+        let grads = sac_host::critic_grads(&nets, critic)?;
+        let critic_step = self.critic_opt.step_named(&named(self.critic_opt.params(), grads))?;
+
+        // On the stepped critic, read again.
+        let eps: Vec<T> = sac_host::host_values(&noise.normal((t, n, a_dim), dtype, &device)?)?;
+        let log_alpha: Vec<T> = sac_host::host_values(self.log_alpha.as_tensor())?;
+        let actor = {
+            let borrowed = sac_host::borrow(&nets, false)?;
+            let slices = borrowed.slices::<T>()?;
+            let (online, _) = sac_host::host_nets(&nets, &slices, false);
+            parallel::run_parts(parts.len(), |i| {
+                let eps = host.part_noise(&eps, parts[i]);
+                let rows = host.part_rows(parts[i], &eps);
+                sac_host::actor_part(&online, rows.obs, &eps, rows.n, &log_alpha, cfg.target_entropy, n)
+            })?
+        };
+        let [policy_loss, alpha_loss, log_prob_sum] =
+            actor.iter().fold([0.0; 3], |acc, a| [acc[0] + a.policy_loss, acc[1] + a.alpha_loss, acc[2] + a.log_prob_sum]);
+        let (grads, alpha_grad) = sac_host::actor_grads(&nets, self.log_alpha.as_tensor(), actor)?;
+        let policy_step = self.policy_opt.step_named(&named(self.policy_opt.params(), grads))?;
+        self.alpha_opt.step_named(&[("log_alpha".to_string(), alpha_grad)])?;
+
+        let sums = LossSums { critic_loss, q_sum, policy_loss, alpha_loss, log_prob_sum };
+        self.finish(model, sums, t * n, critic_step, policy_step)
+    }
+}
+
+/// The losses of an update summed over its row parts (and Σ Q1, Σ log π for the metrics).
+struct LossSums {
+    critic_loss: f64,
+    q_sum: f64,
+    policy_loss: f64,
+    alpha_loss: f64,
+    log_prob_sum: f64,
+}
+
+/// Gradients keyed by their variable's tensor, named as the optimizer names its variables.
+pub(crate) fn named(vars: &[(String, Var)], grads: Vec<(candle_core::TensorId, Tensor)>) -> Vec<(String, Tensor)> {
+    let mut by_id: std::collections::HashMap<_, _> = grads.into_iter().collect();
+    vars.iter().filter_map(|(name, v)| by_id.remove(&v.as_tensor().id()).map(|g| (name.clone(), g))).collect()
 }
 
 fn scalar(x: &Tensor) -> Result<f64> {

@@ -53,11 +53,61 @@ pub trait ActorCritic {
     fn target_tensors(&self) -> Vec<(String, Tensor)>;
     /// `(online, target)` pairs in the order of [`ActorCritic::target_tensors`].
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)>;
+    /// The networks as plain layer tensors ([`NetworkTensors`]), for passes that form the losses'
+    /// gradients by hand instead of through autograd (the learner's CPU update); `None` where a
+    /// network has no such form.
+    fn layer_tensors(&self) -> Option<NetworkTensors<'_>> {
+        None
+    }
     /// Every network tensor (critic and policy groups) with one tensor per head, named as
     /// checkpoints and actor files name them (`trunk.0.weight`, `policy.3.1.bias`, …).
     fn named_tensors(&self) -> Result<Vec<(String, Tensor)>> {
         split_heads(self.critic_vars().into_iter().chain(self.policy_vars()).map(|(n, v)| (n, v.as_tensor().clone())).collect())
     }
+}
+
+/// One layer of a stack of `heads` networks of the same widths, as tensors: weights
+/// `(heads, out, in)` and biases `(heads, out)` (`(out, in)` and `(out,)` for one network: the
+/// same row-major values), online (the variables' own tensors, whose ids key their gradients)
+/// and target (the online ones again where the layer has no target copy).
+#[derive(Debug, Clone, Copy)]
+pub struct LayerTensors<'a> {
+    /// Online weight.
+    pub weight: &'a Tensor,
+    /// Online bias.
+    pub bias: &'a Tensor,
+    /// Target weight.
+    pub target_weight: &'a Tensor,
+    /// Target bias.
+    pub target_bias: &'a Tensor,
+    /// Input width.
+    pub in_dim: usize,
+    /// Output width.
+    pub out_dim: usize,
+}
+
+/// `heads` ReLU MLPs of the same widths, layer by layer, input first (a ReLU between layers).
+#[derive(Debug, Clone)]
+pub struct StackTensors<'a> {
+    /// Number of networks in the stack (1 for a plain MLP).
+    pub heads: usize,
+    /// The layers, input first.
+    pub layers: Vec<LayerTensors<'a>>,
+}
+
+/// An actor-critic as layer stacks: an optional shared trunk (one network, ReLU after every
+/// layer, its last included), the policy heads (output `(mean, raw std)` of width `2A`) and
+/// the twin Q heads (input `[features, action]`, output width 1), one head per task.
+#[derive(Debug, Clone)]
+pub struct NetworkTensors<'a> {
+    /// The shared trunk, if any.
+    pub trunk: Option<StackTensors<'a>>,
+    /// Policy heads.
+    pub policy: StackTensors<'a>,
+    /// First Q heads.
+    pub q1: StackTensors<'a>,
+    /// Second Q heads.
+    pub q2: StackTensors<'a>,
 }
 
 /// Sizes of the multitask actor-critic; `Default` is the paper's.
@@ -208,6 +258,15 @@ impl ActorCritic for MultitaskActorCritic {
         let online: std::collections::HashMap<String, Tensor> =
             self.critic_vars().into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
         self.target_tensors().into_iter().map(|(n, t)| (online[&n].clone(), t)).collect()
+    }
+
+    fn layer_tensors(&self) -> Option<NetworkTensors<'_>> {
+        Some(NetworkTensors {
+            trunk: self.trunk.as_ref().map(Mlp::stack_tensors),
+            policy: self.policy_heads.stack_tensors(),
+            q1: self.q1_heads.stack_tensors(),
+            q2: self.q2_heads.stack_tensors(),
+        })
     }
 }
 

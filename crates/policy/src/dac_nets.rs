@@ -1,7 +1,7 @@
 //! The DAC baseline's separate networks (the reference's `FullyConnectedSeparate`): a policy MLP
 //! `obs → H → H → 2A` and twin Q MLPs `(obs, a) → H → H → 1`, no shared trunk, one task.
 
-use crate::actor_critic::ActorCritic;
+use crate::actor_critic::{ActorCritic, NetworkTensors};
 use crate::layers::{Activation, Mlp, Weights};
 use crate::squashed_gaussian::SquashedGaussian;
 use candle_core::{DType, Device, Result, Tensor, Var};
@@ -126,6 +126,10 @@ impl ActorCritic for DacNets {
         let online: std::collections::HashMap<String, Tensor> =
             self.critic_vars().into_iter().map(|(n, v)| (n, v.as_tensor().clone())).collect();
         self.target_tensors().into_iter().map(|(n, t)| (online[&n].clone(), t)).collect()
+    }
+
+    fn layer_tensors(&self) -> Option<NetworkTensors<'_>> {
+        Some(NetworkTensors { trunk: None, policy: self.policy.stack_tensors(), q1: self.q1.stack_tensors(), q2: self.q2.stack_tensors() })
     }
 }
 

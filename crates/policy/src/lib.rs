@@ -24,12 +24,12 @@ pub mod schedulers;
 mod squashed_gaussian;
 
 pub use actor::{ActorLayout, PolicyActor, check_single_task_scheduler};
-pub use actor_critic::{ActorCritic, ActorCriticConfig, MultitaskActorCritic};
+pub use actor_critic::{ActorCritic, ActorCriticConfig, LayerTensors, MultitaskActorCritic, NetworkTensors, StackTensors};
 pub use dac_nets::{DacNets, DacNetsConfig};
 pub use device::select_device;
 pub use layers::{
     Activation, HEAD_INDEX, HeadStack, HostFloat, HostMat, Linear, Mlp, StackedLinear, Weights, add_row, gather_heads, host_matmul,
-    mul_row, multiply_adds_on_this_thread, split_heads, tanh, tanh_f32_in_place, with_matmul_threads,
+    host_matmul_strided, mul_row, multiply_adds_on_this_thread, split_heads, tanh, tanh_f32_in_place, with_matmul_threads,
 };
 pub use main_task_reward::MainTaskReward;
 pub use noise::{Noise, NoiseState};

@@ -241,6 +241,11 @@ impl HeadStack {
     pub fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
         self.layers.iter().flat_map(StackedLinear::target_pairs).collect()
     }
+
+    /// The stack's layers as tensors.
+    pub fn stack_tensors(&self) -> StackTensors<'_> {
+        StackTensors { heads: self.heads(), layers: self.layers.iter().map(|l| l.params.tensors()).collect() }
+    }
 }
 
 /// Named tensors with stacked heads (names holding [`HEAD_INDEX`], first dimension the heads)

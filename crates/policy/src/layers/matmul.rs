@@ -128,19 +128,36 @@ pub fn with_matmul_threads<R>(threads: usize, f: impl FnOnce() -> R) -> R {
 /// (or the count of an enclosing [`with_matmul_threads`]).
 /// Transposed operands are read in place.
 pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_, T>, b: HostMat<'_, T>) -> Result<()> {
+    let n = b.dims().1;
+    host_matmul_strided(dst, n, accumulate, a, b)
+}
+
+/// [`host_matmul`] into an `m × n` destination whose row `i` is `dst[i · dst_row_stride ..][..n]`
+/// (a column block of a wider row-major matrix; `dst_row_stride ≥ n`).
+pub fn host_matmul_strided<T: HostFloat>(
+    dst: &mut [T],
+    dst_row_stride: usize,
+    accumulate: bool,
+    a: HostMat<'_, T>,
+    b: HostMat<'_, T>,
+) -> Result<()> {
     let ((m, k), (k2, n)) = (a.dims(), b.dims());
     if k != k2 {
         candle_core::bail!("host matmul of {m}×{k} by {k2}×{n}");
     }
-    if dst.len() < m * n {
-        candle_core::bail!("host matmul needs a {m}×{n} destination, got {} values", dst.len());
+    let needed = if m == 0 { 0 } else { (m - 1) * dst_row_stride + n };
+    if dst_row_stride < n || dst.len() < needed {
+        candle_core::bail!(
+            "host matmul needs a {m}×{n} destination with row stride {dst_row_stride} ({needed} values), got {} values",
+            dst.len()
+        );
     }
     if m == 0 || n == 0 {
         return Ok(());
     }
     if k == 0 {
         if !accumulate {
-            dst[..m * n].iter_mut().for_each(|v| *v = T::zero());
+            dst.chunks_mut(dst_row_stride).take(m).for_each(|row| row[..n].iter_mut().for_each(|v| *v = T::zero()));
         }
         return Ok(());
     }
@@ -149,7 +166,8 @@ pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_,
     let (b_rs, b_cs) = b.strides();
     let threads = MATMUL_THREADS.with(|c| c.get()).unwrap_or_else(candle_core::utils::get_num_threads);
     let parallelism = if threads > 1 { ::gemm::Parallelism::Rayon(threads) } else { ::gemm::Parallelism::None };
-    // SAFETY: the destination holds m·n values (checked), written row-major with strides (n, 1);
+    // SAFETY: the destination holds (m − 1)·dst_row_stride + n values (checked), written with
+    // strides (dst_row_stride, 1);
     // `a` reads only indices i·a_rs + p·a_cs < rows·cols ≤ data.len() for i < m, p < k (the
     // logical shape is the stored one, possibly transposed), and likewise `b`. The slices do not
     // overlap: dst is borrowed mutably while a and b are shared borrows.
@@ -160,7 +178,7 @@ pub fn host_matmul<T: HostFloat>(dst: &mut [T], accumulate: bool, a: HostMat<'_,
             k,
             dst.as_mut_ptr(),
             1,
-            n as isize,
+            dst_row_stride as isize,
             accumulate,
             a.data.as_ptr(),
             a_cs,

@@ -9,10 +9,11 @@ mod stacked_ops;
 mod tanh;
 
 pub use heads::{HEAD_INDEX, HeadStack, StackedLinear, gather_heads, split_heads};
-pub use matmul::{HostFloat, HostMat, host_matmul, multiply_adds_on_this_thread, with_matmul_threads};
+pub use matmul::{HostFloat, HostMat, host_matmul, host_matmul_strided, multiply_adds_on_this_thread, with_matmul_threads};
 pub use ops::{add_row, mul_row, tanh};
 pub use tanh::tanh_f32_in_place;
 
+use crate::actor_critic::{LayerTensors, StackTensors};
 use candle_core::{DType, Device, Result, Tensor, Var};
 use ops::*;
 use rand::Rng;
@@ -75,6 +76,19 @@ impl LayerParams {
     /// The variables under the names `[weight, bias]`.
     fn vars(&self, [weight, bias]: [String; 2]) -> Vec<(String, Var)> {
         vec![(weight, self.weight.clone()), (bias, self.bias.clone())]
+    }
+
+    /// Online and target tensors; the sizes from the weight's last two dimensions.
+    fn tensors(&self) -> LayerTensors<'_> {
+        let dims = self.weight.dims();
+        LayerTensors {
+            weight: self.weight(Weights::Online),
+            bias: self.bias(Weights::Online),
+            target_weight: self.weight(Weights::Target),
+            target_bias: self.bias(Weights::Target),
+            in_dim: dims[dims.len() - 1],
+            out_dim: dims[dims.len() - 2],
+        }
     }
 
     fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
@@ -196,6 +210,11 @@ impl Linear {
     /// (online, target) tensor pairs, for Polyak averaging; empty without a target.
     pub fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
         self.params.target_pairs()
+    }
+
+    /// The layer's tensors as one network of a stack.
+    pub fn tensors(&self) -> LayerTensors<'_> {
+        self.params.tensors()
     }
 
     /// The target tensors, named like [`Linear::vars`]; empty without a target.
@@ -325,6 +344,11 @@ impl Mlp {
     /// (online, target) pairs of every layer with a target.
     pub fn target_pairs(&self) -> Vec<(Tensor, Tensor)> {
         self.layers.iter().flat_map(Linear::target_pairs).collect()
+    }
+
+    /// The layers as a stack of one network.
+    pub fn stack_tensors(&self) -> StackTensors<'_> {
+        StackTensors { heads: 1, layers: self.layers.iter().map(Linear::tensors).collect() }
     }
 }
 
