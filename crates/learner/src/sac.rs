@@ -178,10 +178,11 @@ impl SacState {
         threads: usize,
     ) -> Result<SacMetrics> {
         check_batch(model, batch, Some(rewards))?;
+        let parts = parallel::row_parts(batch.rows(), threads);
         if sac_host::applies(model.layer_tensors().as_ref(), &batch.obs) {
             return match batch.obs.dtype() {
-                DType::F32 => self.update_on_host::<f32, M>(model, batch, rewards, noise, threads),
-                _ => self.update_on_host::<f64, M>(model, batch, rewards, noise, threads),
+                DType::F32 => self.update_on_host::<f32, M>(model, batch, rewards, noise, &parts),
+                _ => self.update_on_host::<f64, M>(model, batch, rewards, noise, &parts),
             };
         }
         let t = model.tasks();
@@ -190,7 +191,6 @@ impl SacState {
         let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
         let cfg = self.config;
         let alpha = self.log_alpha.as_tensor().exp()?.detach().reshape((t, 1))?;
-        let parts = parallel::row_parts(n, threads);
 
         let eps_next = noise.normal((t, n, a_dim), dtype, &device)?;
         let critic = parallel::run_parts(parts.len(), |i| {
@@ -255,20 +255,20 @@ impl SacState {
     }
 
     /// [`SacState::update`] on the CPU: the same losses, gradients and steps from the fused host
-    /// pass ([`crate::sac_host`]), the row parts on their own threads as in the autograd path.
+    /// pass ([`crate::sac_host`]), the row parts `parts` on their own threads as in the autograd
+    /// path.
     fn update_on_host<T: HostFloat, M: ActorCritic + Sync>(
         &mut self,
         model: &M,
         batch: &SacBatch,
         rewards: &Tensor,
         noise: &mut Noise,
-        threads: usize,
+        parts: &[(usize, usize)],
     ) -> Result<SacMetrics> {
         let nets = model.layer_tensors().ok_or_else(|| LearnerError::Config("these networks have no layer form".into()))?;
         let (t, n, a_dim) = (model.tasks(), batch.rows(), model.action_dim());
         let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
         let cfg = self.config;
-        let parts = parallel::row_parts(n, threads);
         let host = sac_host::HostBatch::<T>::new(batch, rewards, t)?;
         let alpha: Vec<T> = sac_host::host_values(&self.log_alpha.as_tensor().exp()?)?;
 
