@@ -2,11 +2,10 @@
 //! candle's autograd: the same critic, policy and temperature losses, written out layer by layer
 //! over the networks' own storage ([`lfgp_policy::NetworkTensors`]), with every matrix product
 //! on candle's gemm kernels ([`host_matmul`]) and no graph, no per-op tensors, no zeroed
-//! gradient stores. At the quick start's sizes the autograd path spent most of an update on that
-//! per-op work; a row part of the batch pays it once per part, which is what kept two threads
-//! from scaling. The module tests check every loss and gradient against the autograd path
-//! ([`crate::sac::critic_loss`], [`crate::sac::actor_losses`]) in f64 and f32, and against
-//! finite differences.
+//! gradient stores: per-op work that the autograd path paid on every op, and once more in every
+//! row part of a batch. The module tests check every loss and gradient against the autograd path
+//! ([`crate::sac::critic_loss`], [`crate::sac::actor_losses`]) in f64 and f32, whose gradients
+//! the finite-difference tests (`tests/it/gradients.rs`) check.
 //!
 //! Notation (one row part of `n` rows, the batch's `N` rows normalising every sum, `T` tasks,
 //! `A` action columns, `F` feature columns): the trunk's features `f = relu(trunk(s))` (`f = s`
@@ -709,11 +708,18 @@ pub(crate) fn host_values<T: HostFloat>(t: &Tensor) -> Result<Vec<T>> {
     Ok(t.flatten_all()?.to_vec1::<T>()?)
 }
 
-/// Whether the host pass runs these networks and batch: CPU, f32 or f64, networks with a layer form.
+/// Whether the host pass runs these networks and batch: CPU, f32 or f64, networks with a layer
+/// form whose stacks of several heads have two layers or more (a one-layer stack's output would
+/// be in the wide layout of [`Activations`]).
 pub(crate) fn applies(nets: Option<&NetworkTensors<'_>>, obs: &Tensor) -> bool {
+    let layered = |s: &StackTensors<'_>| s.heads == 1 || s.layers.len() >= 2;
     obs.device().is_cpu()
         && matches!(obs.dtype(), DType::F32 | DType::F64)
-        && nets.is_some_and(|n| n.policy.layers[0].weight.dtype() == obs.dtype())
+        && nets.is_some_and(|n| {
+            n.policy.layers[0].weight.dtype() == obs.dtype()
+                && [&n.policy, &n.q1, &n.q2].into_iter().all(layered)
+                && n.trunk.as_ref().is_none_or(|t| t.heads == 1)
+        })
 }
 
 #[cfg(test)]
