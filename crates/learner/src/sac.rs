@@ -24,7 +24,7 @@ use crate::optimizer::{Adam, AdamConfig, StepReport, polyak_update};
 use crate::parallel;
 use crate::sac_host;
 use candle_core::{DType, Device, Tensor, Var};
-use lfgp_policy::{ActorCritic, HostFloat, Noise, Weights};
+use lfgp_policy::{ActorCritic, HostFloat, NetworkTensors, Noise, Weights};
 
 /// SAC hyperparameters; `Default` is LfGP's (`run_lfgp.py`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -179,10 +179,10 @@ impl SacState {
     ) -> Result<SacMetrics> {
         check_batch(model, batch, Some(rewards))?;
         let parts = parallel::row_parts(batch.rows(), threads);
-        if sac_host::applies(model.layer_tensors().as_ref(), &batch.obs) {
+        if let Some(nets) = model.layer_tensors().filter(|nets| sac_host::applies(nets, &batch.obs)) {
             return match batch.obs.dtype() {
-                DType::F32 => self.update_on_host::<f32, M>(model, batch, rewards, noise, &parts),
-                _ => self.update_on_host::<f64, M>(model, batch, rewards, noise, &parts),
+                DType::F32 => self.update_on_host::<f32, M>(model, &nets, batch, rewards, noise, &parts),
+                _ => self.update_on_host::<f64, M>(model, &nets, batch, rewards, noise, &parts),
             };
         }
         let t = model.tasks();
@@ -260,12 +260,12 @@ impl SacState {
     fn update_on_host<T: HostFloat, M: ActorCritic + Sync>(
         &mut self,
         model: &M,
+        nets: &NetworkTensors<'_>,
         batch: &SacBatch,
         rewards: &Tensor,
         noise: &mut Noise,
         parts: &[(usize, usize)],
     ) -> Result<SacMetrics> {
-        let nets = model.layer_tensors().ok_or_else(|| LearnerError::Config("these networks have no layer form".into()))?;
         let (t, n, a_dim) = (model.tasks(), batch.rows(), model.action_dim());
         let (dtype, device) = (batch.obs.dtype(), batch.obs.device().clone());
         let cfg = self.config;
@@ -274,9 +274,9 @@ impl SacState {
 
         let eps_next: Vec<T> = sac_host::host_values(&noise.normal((t, n, a_dim), dtype, &device)?)?;
         let critic = {
-            let borrowed = sac_host::borrow(&nets, true)?;
+            let borrowed = sac_host::borrow(nets, true)?;
             let slices = borrowed.slices::<T>()?;
-            let (online, target) = sac_host::host_nets(&nets, &slices, true);
+            let (online, target) = sac_host::host_nets(nets, &slices, true);
             let target = target.ok_or_else(|| LearnerError::Config("no target networks".into()))?;
             parallel::run_parts(parts.len(), |i| {
                 let eps = host.part_noise(&eps_next, parts[i]);
@@ -284,16 +284,16 @@ impl SacState {
             })?
         };
         let (critic_loss, q_sum) = critic.iter().fold((0.0, 0.0), |(l, q), c| (l + c.loss, q + c.q1_sum));
-        let grads = sac_host::critic_grads(&nets, critic)?;
+        let grads = sac_host::critic_grads(nets, critic)?;
         let critic_step = self.critic_opt.step_named(&named(self.critic_opt.params(), grads))?;
 
         // On the stepped critic, read again.
         let eps: Vec<T> = sac_host::host_values(&noise.normal((t, n, a_dim), dtype, &device)?)?;
         let log_alpha: Vec<T> = sac_host::host_values(self.log_alpha.as_tensor())?;
         let actor = {
-            let borrowed = sac_host::borrow(&nets, false)?;
+            let borrowed = sac_host::borrow(nets, false)?;
             let slices = borrowed.slices::<T>()?;
-            let (online, _) = sac_host::host_nets(&nets, &slices, false);
+            let (online, _) = sac_host::host_nets(nets, &slices, false);
             parallel::run_parts(parts.len(), |i| {
                 let eps = host.part_noise(&eps, parts[i]);
                 let rows = host.part_rows(parts[i], &eps);
@@ -302,7 +302,7 @@ impl SacState {
         };
         let [policy_loss, alpha_loss, log_prob_sum] =
             actor.iter().fold([0.0; 3], |acc, a| [acc[0] + a.policy_loss, acc[1] + a.alpha_loss, acc[2] + a.log_prob_sum]);
-        let (grads, alpha_grad) = sac_host::actor_grads(&nets, self.log_alpha.as_tensor(), actor)?;
+        let (grads, alpha_grad) = sac_host::actor_grads(nets, self.log_alpha.as_tensor(), actor)?;
         let policy_step = self.policy_opt.step_named(&named(self.policy_opt.params(), grads))?;
         self.alpha_opt.step_named(&[("log_alpha".to_string(), alpha_grad)])?;
 

@@ -19,8 +19,6 @@ use crate::sac::SacBatch;
 use candle_core::{DType, Tensor, TensorId};
 use lfgp_policy::{HostFloat, HostMat, NetworkTensors, StackTensors, host_matmul, host_matmul_strided};
 
-const HALF_LOG_TWO_PI: f64 = 0.918_938_533_204_672_7;
-
 /// A row-major host matrix of the part's rows.
 fn mat<T>(data: &[T], rows: usize, cols: usize) -> Result<HostMat<'_, T>> {
     Ok(HostMat::new(data, rows, cols)?)
@@ -353,10 +351,6 @@ fn backward<T: HostFloat>(
     Ok(())
 }
 
-fn tanh<T: HostFloat>(x: T) -> T {
-    T::from_f64(x.to_f64().tanh())
-}
-
 /// Squashed-Gaussian samples of every head: the head outputs `(T, n, 2A)` and noise `ε`
 /// `(T, n, A)` give actions `a` `(T, n, A)`, `log π` `(T, n)`, and (for the backward) `u`, `σ`.
 struct Samples<T> {
@@ -374,7 +368,7 @@ fn sample<T: HostFloat>(out: &[T], eps: &[T], rows: usize, a_dim: usize) -> Samp
         std: vec![T::zero(); rows * a_dim],
     };
     let (min_std, ln2, half_log_2pi) =
-        (T::from_f64(lfgp_policy::MIN_STD), T::from_f64(std::f64::consts::LN_2), T::from_f64(HALF_LOG_TWO_PI));
+        (T::from_f64(lfgp_policy::MIN_STD), T::from_f64(std::f64::consts::LN_2), T::from_f64(lfgp_policy::HALF_LOG_TWO_PI));
     let (half, two) = (T::from_f64(0.5), T::from_f64(2.0));
     for r in 0..rows {
         let mut lp = T::zero();
@@ -385,7 +379,8 @@ fn sample<T: HostFloat>(out: &[T], eps: &[T], rows: usize, a_dim: usize) -> Samp
             let gaussian = -(e * e) * half - std.ln();
             let log_det = -u - softplus(-(u * two)) + ln2;
             lp += gaussian - log_det * two - half_log_2pi;
-            s.action[r * a_dim + d] = tanh(u);
+            // In f64, then rounded.
+            s.action[r * a_dim + d] = T::from_f64(u.to_f64().tanh());
             s.u[r * a_dim + d] = u;
             s.std[r * a_dim + d] = std;
         }
@@ -708,18 +703,16 @@ pub(crate) fn host_values<T: HostFloat>(t: &Tensor) -> Result<Vec<T>> {
     Ok(t.flatten_all()?.to_vec1::<T>()?)
 }
 
-/// Whether the host pass runs these networks and batch: CPU, f32 or f64, networks with a layer
-/// form whose stacks of several heads have two layers or more (a one-layer stack's output would
-/// be in the wide layout of [`Activations`]).
-pub(crate) fn applies(nets: Option<&NetworkTensors<'_>>, obs: &Tensor) -> bool {
+/// Whether the host pass runs these networks and batch: CPU, f32 or f64, and stacks of several
+/// heads with two layers or more (a one-layer stack's output would be in the wide layout of
+/// [`Activations`]).
+pub(crate) fn applies(nets: &NetworkTensors<'_>, obs: &Tensor) -> bool {
     let layered = |s: &StackTensors<'_>| s.heads == 1 || s.layers.len() >= 2;
     obs.device().is_cpu()
         && matches!(obs.dtype(), DType::F32 | DType::F64)
-        && nets.is_some_and(|n| {
-            n.policy.layers[0].weight.dtype() == obs.dtype()
-                && [&n.policy, &n.q1, &n.q2].into_iter().all(layered)
-                && n.trunk.as_ref().is_none_or(|t| t.heads == 1)
-        })
+        && nets.policy.layers[0].weight.dtype() == obs.dtype()
+        && [&nets.policy, &nets.q1, &nets.q2].into_iter().all(layered)
+        && nets.trunk.as_ref().is_none_or(|t| t.heads == 1)
 }
 
 #[cfg(test)]

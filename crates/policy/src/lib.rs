@@ -34,4 +34,4 @@ pub use layers::{
 pub use main_task_reward::MainTaskReward;
 pub use noise::{Noise, NoiseState};
 pub use obs_norm::ObsNormalizer;
-pub use squashed_gaussian::{MIN_STD, SquashedGaussian, SquashedSample, softplus};
+pub use squashed_gaussian::{HALF_LOG_TWO_PI, MIN_STD, SquashedGaussian, SquashedSample, softplus};

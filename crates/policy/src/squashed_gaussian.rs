@@ -10,7 +10,8 @@ use candle_core::{D, Result, Tensor};
 /// Added to `softplus(raw)` so the standard deviation never reaches zero (reference value).
 pub const MIN_STD: f64 = 1e-7;
 
-const HALF_LOG_TWO_PI: f64 = 0.918_938_533_204_672_7;
+/// `ln √(2π)`, the Gaussian log-density's constant per dimension.
+pub const HALF_LOG_TWO_PI: f64 = 0.918_938_533_204_672_7;
 
 /// `log(1 + eˣ)`, computed without overflow as `max(x, 0) + log(1 + e^{−|x|})`.
 pub fn softplus(x: &Tensor) -> Result<Tensor> {
